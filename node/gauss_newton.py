@@ -37,16 +37,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from node.local_graph import LocalGraph
 from node.pgo.cost import ISOTROPIC, sesync_cost
-from node.pgo.linalg import SparseCholesky
+from node.pgo.linalg import NotPositiveDefiniteError, SparseCholesky
 from node.pgo.linearise import BlockSystem, linearise
 from node.pgo.manifold import retract, rotation_dim
 from node.pgo.ps import MAX_HALVINGS
 
 # A block is settled when its accepted step lowered f_A by at most this fraction of f_A.
 SETTLED_DECREASE = 1e-10
+# Levenberg–Marquardt damping tried, in turn, when the block normal matrix is numerically singular.
+FALLBACK_DAMPING = tuple(10.0**e for e in range(-12, 3, 2))
 
 
 @dataclass(frozen=True)
@@ -107,12 +110,16 @@ class BlockGaussNewton:
         d, b = self.local.dimension, self._block
         t_all, R_all = self._stack(self.t, self.R, foreign_t, foreign_R)
         before = sesync_cost(self.local.graph, t_all, R_all).total
-        if not self._moving.any():  # a one-pose team: its only pose is the anchor
+        if not self._moving.any() or not np.isfinite(before):
+            # a one-pose team (its only pose is the anchor), or foreign values so far out (finite,
+            # so the wire admits them) that f_A overflows: no length can be shown to lower it
             return StepReport(before, before, 0.0, 0.0, 0.0, 0.0, True)
         H, g = self._system.assemble(linearise(self.local.graph, t_all, R_all, ISOTROPIC))
-        self._factor = SparseCholesky(H) if self._factor is None else self._factor.refactor(H)
+        solution = self._solve(H, g)
+        if solution is None:  # not even the most damped system factorised (non-finite values)
+            return StepReport(before, before, 0.0, 0.0, 0.0, float(np.linalg.norm(g)), True)
         direction = np.zeros((self.local.k, b))
-        direction[self._moving] = -self._factor.solve(g).reshape(-1, b)
+        direction[self._moving] = -solution.reshape(-1, b)
         length = scale
         for _ in range(MAX_HALVINGS + 1):
             step = length * direction
@@ -133,6 +140,26 @@ class BlockGaussNewton:
             gradient_norm=float(np.linalg.norm(g)),
             settled=before - after <= self.settled_decrease * before,
         )
+
+    def _solve(self, H: sp.csr_matrix, g: np.ndarray) -> np.ndarray | None:
+        """``H⁻¹g``, or ``(H + μ·diag(H))⁻¹g`` for the first μ of :data:`FALLBACK_DAMPING` that
+        factorises when H itself does not (CHOLMOD meets a non-positive pivot: a block constrained
+        only through measurements whose information spans many orders of magnitude, or foreign
+        values far outside the basin).  Any such μ keeps a descent direction (the matrix stays
+        positive definite), so the acceptance rule still applies; None if none factorises."""
+        for mu in (0.0, *FALLBACK_DAMPING):
+            damped = H
+            if mu:
+                damped = H.copy()
+                damped.setdiag(H.diagonal() * (1.0 + mu) + mu * float(np.mean(np.abs(H.diagonal()))))
+            try:
+                self._factor = SparseCholesky(damped) if self._factor is None else self._factor.refactor(damped)
+            except NotPositiveDefiniteError:
+                continue
+            solution = self._factor.solve(g)
+            if np.all(np.isfinite(solution)):
+                return solution
+        return None
 
     def separator(self, for_agent: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(ids, t, R)`` of the own poses neighbour ``for_agent`` needs (its foreign poses here)."""

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -169,3 +170,40 @@ def test_messages_keep_the_newest_version_and_the_receiver_takes_only_its_poses(
     ids, t_sep, R_sep = BlockGaussNewton(a.local, t[a.local.poses], R[a.local.poses]).separator(1)
     direct = a.message(1)
     assert np.array_equal(ids, direct.ids) and np.array_equal(t_sep, direct.t) and np.array_equal(R_sep, direct.R)
+
+
+def test_the_block_step_survives_foreign_values_it_cannot_use() -> None:
+    """Finite but absurd foreign values (the wire admits any finite float) make f_A overflow or
+    the normal matrix numerically singular: the step is rejected or damped, never raises, and the
+    agent's poses stay finite rotations; with the true foreign values it then recovers."""
+    graph, t, R = random_graph(np.random.default_rng(5), n=20, loops=15, rot_std=0.05, trans_std=0.1)
+    local = build_local_graph(graph, _contiguous(graph.n, 2), 1, t, R)
+    block = BlockGaussNewton(local, local.initial_t, local.initial_R)
+    ft, fR = _foreign(local, t, R)
+    start = block.local_cost(ft, fR)
+    with np.errstate(all="ignore"):
+        for far in (1e150, 1e200, 1e300):
+            report = block.step(np.full_like(ft, far), fR)
+            assert report.cost_after <= report.cost_before
+            assert np.all(np.isfinite(block.t))
+            so3.check_rotation(block.R, tol=1e-10)
+    for _ in range(10):
+        block.step(ft, fR)
+    assert block.local_cost(ft, fR) <= start
+
+
+def test_a_singular_block_system_falls_back_to_a_damped_descent_direction() -> None:
+    """When H does not factorise, the Levenberg–Marquardt system is solved instead: still a
+    descent direction (gᵀH_μ⁻¹g > 0); a positive definite H is solved exactly."""
+    graph, t, R = random_graph(np.random.default_rng(6), n=12, loops=6)
+    local = build_local_graph(graph, _contiguous(graph.n, 2), 0, t, R)
+    block = BlockGaussNewton(local, local.initial_t, local.initial_R)
+    H = sp.random(6 * local.k, 6 * local.k, density=0.2, random_state=7, format="csr")
+    H = sp.csr_matrix(H @ H.T + sp.eye(6 * local.k))
+    g = np.random.default_rng(8).normal(size=6 * local.k)
+    assert np.allclose(block._solve(H, g), np.linalg.solve(H.toarray(), g), rtol=1e-9, atol=1e-12)
+    singular = H.copy()
+    singular.data[:] = 0.0
+    singular.setdiag(np.r_[np.zeros(6), np.ones(6 * local.k - 6)])
+    x = block._solve(singular, g)
+    assert x is not None and np.all(np.isfinite(x)) and g @ x > 0

@@ -6,6 +6,7 @@ checks that no process of it survives.
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -124,3 +125,22 @@ def test_children_exit_when_spawn_itself_is_killed(ring):
             proc.kill()
     # Children poll their parent every 0.2 s and exit hard 2 s after it is gone at the latest.
     assert wait_until_gone(ns, 8.0) == []
+
+
+def test_bench_runtime_measures_a_converged_team(tmp_path):
+    """``bench runtime`` on the smallest size: converged real processes, at the auto rate for 5
+    agents (100 Hz), state messages within the 100-byte budget, the simulator's iterations as the
+    baseline of the ratio, no leave event, and per-agent CPU/PSS sampled from /proc."""
+    from tests.runtime_helpers import swarmpose
+
+    out = tmp_path / "bench.json"
+    proc = swarmpose("bench", "runtime", "--agents", "5", "--timeout", "60", "--json", str(out), timeout=150.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    doc = json.loads(out.read_text())
+    (row,) = doc["results"]
+    assert doc["rate_hz"] == "auto" and row["rate_hz"] == 100.0
+    assert row["converged"] and row["distance"] < 1e-6 and row["leave_events"] == 0
+    assert 80 <= row["bytes_per_state_message"] <= 100
+    assert row["sim_sync_iterations"] > 0 and row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
+    assert row["cpu_s_per_agent"] > 0 and 10 < row["pss_mib_per_agent"] < 500
+    assert not wait_until_gone("bench5", 5.0)

@@ -28,6 +28,7 @@ DEFAULT_DATASETS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("distributed", help="gauss-newton agent processes on benchmark graphs and small teams")
     p.add_argument("--datasets", default=str(DEFAULT_DATASETS_DIR), metavar="DIR")
+    p.add_argument("--graphs", default=",".join(DATASETS), help="comma-separated g2o files in DIR")
     p.add_argument("--agents", default="4,8,16", help="comma-separated splits")
     p.add_argument("--tol", type=float, default=1e-6)
     p.add_argument("--timeout", type=float, default=120.0, metavar="S", help="time budget per run")
@@ -64,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-distributed-") as tmp:
         workdir = Path(tmp)
         if not args.skip_datasets:
-            for name in DATASETS:
+            for name in (g.strip() for g in args.graphs.split(",") if g.strip()):
                 source = Path(args.datasets) / name
                 for k in (int(a) for a in args.agents.split(",")):
                     path = workdir / f"{source.stem}-{k}.json"

@@ -4,7 +4,9 @@ For each size, in one run: seconds from launch to converged and from all-alive t
 converged; per-agent iterations to converge against the synchronous simulator's
 iterations for the same tolerance (ratio); delivered state messages per second; bytes per
 state message; CPU seconds and PSS per agent (read from /proc just before the team is
-stopped).
+stopped).  Each size runs at ``--rate auto`` unless a rate is given: 2 cores carry about
+1000 agent updates/s with their deliveries, and a team asked for more does not just slow
+down, it stops converging (README, "Runtime benchmark").
 """
 
 from __future__ import annotations
@@ -25,15 +27,36 @@ from tools.processes import ProcessGroup
 from tools.simulator import build_problem, run_sync
 
 CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
+# --rate auto: agents × rate ≤ this many updates/s (what 2 cores sustain with room for the
+# deliveries; 100 agents asked for 2000/s got ~800 and stopped converging), capped at 100 Hz.
+AUTO_UPDATES_PER_S = 1000.0
+MAX_AUTO_RATE_HZ = 100.0
+
+
+def auto_rate(agents: int) -> float:
+    """The ``--rate auto`` of a team size: 100 Hz up to 10 agents, then 1000/agents Hz."""
+    return min(MAX_AUTO_RATE_HZ, AUTO_UPDATES_PER_S / agents)
+
+
+def _rate(text: str) -> float | None:
+    if text == "auto":
+        return None
+    value = float(text)
+    if not value >= 0:
+        raise argparse.ArgumentTypeError(f"--rate must be 'auto' or ≥ 0, got {text}")
+    return value
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("runtime", help="agent processes over Zenoh: time to converge, messages, CPU, memory")
     p.add_argument("--agents", default="5,20,50,100", help="comma-separated team sizes")
     p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ")
+    p.add_argument("--rate", type=_rate, default=None, metavar="HZ|auto",
+                   help="agent rate; auto (default): min(100, 1000/agents) Hz, what this 2-core machine sustains")
     p.add_argument("--tol", type=float, default=1e-6)
     p.add_argument("--timeout", type=float, default=300.0, metavar="S", help="per team size")
+    p.add_argument("--lease-ms", type=int, default=5000,
+                   help="Zenoh link lease of router, agents and observer; 1000 expires on a saturated 2-core host")
     p.add_argument("--json", default=None, metavar="PATH")
     p.set_defaults(func=run)
 
@@ -49,7 +72,8 @@ def _proc_sample(pid: int) -> tuple[float, float]:
     return cpu, pss_kb / 1024.0
 
 
-def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, workdir: Path) -> dict:
+def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, lease_ms: int,
+               workdir: Path) -> dict:
     """One team size: spawn it, observe it to ``tol``, sample its processes."""
     scenario = generators.random_geometric(agents, seed=seed)
     path = workdir / f"rg{agents}.json"
@@ -66,7 +90,7 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
                 samples["pss"].append(pss)
 
     args = spawn_options(namespace=f"bench{agents}", logs=str(workdir / f"logs{agents}"), rate=rate, tol=tol,
-                         timeout=timeout)
+                         timeout=timeout, lease_ms=lease_ms)
     launched = time.monotonic()
     code, report = spawn(str(path), args, dashboard=False, json_path=None, before_stop=sample)
     wall = time.monotonic() - launched
@@ -94,6 +118,8 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
         "pss_mib_per_agent": float(np.mean(samples["pss"])) if samples["pss"] else None,
         "wall_s": wall,
         "rate_hz": rate,
+        "lease_ms": lease_ms,
+        "leave_events": sum(1 for e in report["events"] if e["event"] == "leave"),
     }
 
 
@@ -102,10 +128,11 @@ def run(args: argparse.Namespace) -> int:
     rows = []
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-") as tmp:
         for n in sizes:
-            row = bench_size(n, args.seed, args.rate, args.tol, args.timeout, Path(tmp))
+            rate = auto_rate(n) if args.rate is None else args.rate
+            row = bench_size(n, args.seed, rate, args.tol, args.timeout, args.lease_ms, Path(tmp))
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)
-    out = {"benchmark": "runtime", "tol": args.tol, "rate_hz": args.rate, "results": rows}
+    out = {"benchmark": "runtime", "tol": args.tol, "rate_hz": "auto" if args.rate is None else args.rate, "lease_ms": args.lease_ms, "results": rows}
     text = json.dumps(out, indent=2)
     if args.json:
         Path(args.json).write_text(text + "\n")

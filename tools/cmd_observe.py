@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_security_options(p)
     p.add_argument("--scenario", default=None, help="adds ground truth (the graph itself comes from the network)")
     p.add_argument("--expect", type=int, default=None, metavar="N", help="wait for N agents before judging")
+    p.add_argument("--lease-ms", type=int, default=zconfig.DEFAULT_LEASE_MS,
+                   help="Zenoh link lease of the observer's session (as the team's: a saturated host misses short ones)")
     add_observe_options(p)
     p.set_defaults(func=run)
 
@@ -44,7 +46,7 @@ def observe(
     connect: list[str], namespace: str, options: ObserveOptions, config_file: str | None = None,
     scenario_path: str | None = None, dashboard: bool = False, json_path: str | None = None,
     abort: Callable[[], str | None] | None = None, on_tick: Callable[[Observer], None] | None = None,
-    hold: Callable[[], bool] | None = None, security: Security | None = None,
+    hold: Callable[[], bool] | None = None, security: Security | None = None, lease_ms: int = zconfig.DEFAULT_LEASE_MS,
 ) -> tuple[int, dict]:
     """Observe until a verdict; returns (exit code, report).
 
@@ -52,7 +54,7 @@ def observe(
     while ``hold()`` is true a convergence verdict is held back.
     """
     scenario = load_scenario(scenario_path) if scenario_path is not None else None
-    conf = zconfig.client_config(connect, config_file, security=security)
+    conf = zconfig.client_config(connect, config_file, lease_ms, security=security)
     with zconfig.open_session(conf, "observer") as session:
         feed = TeamFeed(session, namespace)
         observer = Observer(feed, options, lambda meas: make_reference(meas, scenario))
@@ -105,6 +107,6 @@ def run(args: argparse.Namespace) -> int:
     options = ObserveOptions(namespace=args.namespace, tol=args.tol, timeout_s=args.timeout,
                              expected_agents=args.expect)
     code, report = observe(args.connect or [], args.namespace, options, args.config, args.scenario, args.dashboard,
-                           args.json, security=security_from_args(args))
+                           args.json, security=security_from_args(args), lease_ms=args.lease_ms)
     print(summary_line(report), file=sys.stderr if args.json is None and not args.dashboard else sys.stdout)
     return code

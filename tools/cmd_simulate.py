@@ -121,9 +121,15 @@ def report(problem: Problem, run: Run, scenario_path: str, steps: int, measureme
     }
 
 
+def _async_options(args: argparse.Namespace) -> AsyncOptions:
+    """The asynchronous schedule's event model (rates, jitter, drops, delays) from the flags."""
+    return AsyncOptions(rate_spread=args.rate_spread, jitter=args.jitter, drop=args.drop, delay=args.delay,
+                        seed=args.seed)
+
+
 def _run_gauss_newton(args: argparse.Namespace, scenario) -> int:
     doc = gauss_newton_report(scenario, schedule=args.gn_schedule, init=args.gn_init, max_rounds=args.steps,
-                              gap=args.gap)
+                              gap=args.gap, async_options=_async_options(args))
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
     print(f"gauss-newton ({doc['schedule']}): {'converged' if doc['converged'] else 'not converged'} after "
@@ -140,9 +146,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.schedule == "sync":
         run = run_sync(problem, args.step_size, args.steps, args.tol)
     else:
-        options = AsyncOptions(rate_spread=args.rate_spread, jitter=args.jitter, drop=args.drop, delay=args.delay,
-                               seed=args.seed)
-        run = run_async(problem, args.step_size, args.steps, args.tol, options)
+        run = run_async(problem, args.step_size, args.steps, args.tol, _async_options(args))
     doc = report(problem, run, args.scenario, args.steps, scenario.measurements)
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")

@@ -134,7 +134,7 @@ def spawn(scenario_path: str, args: argparse.Namespace, dashboard: bool, json_pa
                                  expected_agents=len(agents))
         code, report = observe([endpoint], args.namespace, options, scenario_path=str(scenario_path),
                                dashboard=dashboard, json_path=None, abort=abort, on_tick=faults.tick,
-                               hold=faults.running)
+                               hold=faults.running, lease_ms=args.lease_ms)
         report["logs"] = str(group.log_dir)
         report["faults_applied"] = faults.applied
         if before_stop is not None:

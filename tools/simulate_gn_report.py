@@ -8,6 +8,7 @@ measurements, and — when the scenario has ground truth — by the frame-free e
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import replace
@@ -66,6 +67,7 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
     return {
         "estimator": "gauss-newton",
         "schedule": schedule,
+        "async_options": dataclasses.asdict(async_options) if schedule == "async" else None,
         "init": init,
         "relaxation": omega,
         "converged": bool(run.converged),
