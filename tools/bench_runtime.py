@@ -5,8 +5,9 @@ converged; per-agent iterations to converge against the synchronous simulator's
 iterations for the same tolerance (ratio); delivered state messages per second; bytes per
 state message; CPU seconds and PSS per agent (read from /proc just before the team is
 stopped).  Each size runs at ``--rate auto`` unless a rate is given: 2 cores carry about
-1000 agent updates/s with their deliveries, and a team asked for more does not just slow
-down, it stops converging (README, "Runtime benchmark").
+1000 agent updates/s with their deliveries, and a team asked for more converges far more
+slowly, not faster: rates spread out by degree and messages to starved agents are dropped
+(README, "Runtime benchmark").
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from tools.simulator import build_problem, run_sync
 
 CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
 # --rate auto: agents × rate ≤ this many updates/s (what 2 cores sustain with room for the
-# deliveries; 100 agents asked for 2000/s got ~800 and stopped converging), capped at 100 Hz.
+# deliveries; 100 agents asked for 2000/s got 0.8–12 Hz each and crawled), capped at 100 Hz.
 AUTO_UPDATES_PER_S = 1000.0
 MAX_AUTO_RATE_HZ = 100.0
 
