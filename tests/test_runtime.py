@@ -144,3 +144,21 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
     assert row["sim_sync_iterations"] > 0 and row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
     assert row["cpu_s_per_agent"] > 0 and 10 < row["pss_mib_per_agent"] < 500
     assert not wait_until_gone("bench5", 5.0)
+
+
+def test_demo_the_readme_main_command_converges_and_reports(tmp_path):
+    """``swarmpose demo`` (README's main command) without the dashboard: the paper ring of the
+    given size and seed, full pose, converged on the simulator's own Theorem 3 set for that
+    scenario, with the summary and the error-to-truth line printed; nothing left running."""
+    from tests.runtime_helpers import swarmpose
+
+    out = tmp_path / "demo.json"
+    proc = swarmpose("demo", "--agents", "6", "--seed", "3", "--no-dashboard", "--json", str(out), timeout=120.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads(out.read_text())
+    assert report["converged"] and report["agents"] == 6 and report["alive"] == 6
+    scenario = tmp_path / "ring6.json"
+    save_scenario(generators.paper_ring(6, seed=3), scenario)
+    assert distance_to_equilibrium_set(scenario, report, "pose") < 1e-6
+    assert "converged" in proc.stdout and "error to truth" in proc.stdout
+    assert not wait_until_gone("--namespace demo", 5.0)
