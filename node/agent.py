@@ -26,6 +26,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import zenoh
 
@@ -48,22 +49,20 @@ INTERVAL_SMOOTHING = 0.9
 FRESH_INTERVALS = 2.0
 
 
-def delay_damping(lag_s: float, interval_s: float) -> float:
-    """Step scale in (0, 1] that keeps ``ε × staleness`` bounded when neighbour values arrive late.
+def delay_damping(latest: dict[int, Any], interval_s: float) -> float:
+    """Step scale in (0, 1] that keeps ``ε × staleness`` bounded when neighbour values are old.
 
-    With values arriving τ seconds after they were computed, an agent taking steps every
-    ``interval_s`` applies about τ/interval_s steps on outdated information; delayed consensus
-    is stable when ``ε·τ`` stays small, and the rotation law, whose interaction matrix turns the
-    update direction by up to θ/2, is the first to oscillate.  So the step is scaled by
+    With values τ seconds old an agent taking steps every ``interval_s`` applies about
+    τ/interval_s steps on the same stale information; delayed consensus is stable when
+    ``ε·τ`` stays small, and the rotation law, whose interaction matrix turns the update
+    direction by up to θ/2, is the first to oscillate.  So the step is scaled by
     ``FRESH_INTERVALS·interval_s / τ`` once τ exceeds that (no change for fresh values).  τ is
-    the transport lag of the held values (:meth:`node.neighbours.NeighbourTable.lag`), not their
-    age: a slow neighbour (a busy host) steps rarely, but a value its sender has not replaced is
-    its current value, and damping it would only slow the team.  It uses the senders' stamps, so it
-    assumes clocks synchronised to well below the delay (NTP); a clock ahead of ours only
-    weakens the damping back to the plain law.
+    measured with the senders' stamps: it assumes clocks synchronised to well below the
+    delay (NTP); a clock ahead of ours only weakens the damping back to the plain law.
     """
+    age = time.time() - min(s.stamp for s in latest.values())
     fresh = FRESH_INTERVALS * interval_s
-    return 1.0 if lag_s <= fresh else fresh / lag_s
+    return 1.0 if age <= fresh else fresh / age
 
 
 @dataclass
@@ -258,7 +257,7 @@ class Agent:
             version, latest = self.table.snapshot()
             if version != used_version and neighbours <= latest.keys():
                 started = time.perf_counter()
-                self.estimator.step(latest, delay_damping(self.table.lag(), interval))
+                self.estimator.step(latest, delay_damping(latest, interval))
                 interval = INTERVAL_SMOOTHING * interval + (1 - INTERVAL_SMOOTHING) * (started - last_step)
                 last_step = started
                 used_version = version

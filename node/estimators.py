@@ -107,10 +107,14 @@ class ConsensusEstimator:
         nbrs = self.local.neighbours.tolist()
         t_nb = np.stack([latest[j].t for j in nbrs])
         x_nb = np.stack([latest[j].x for j in nbrs])
-        t_dot, x_dot = consensus.velocities(self.local, self._t, self._x, t_nb, x_nb, self.mode, self.law)
+        with np.errstate(all="ignore"):
+            t_dot, x_dot = consensus.velocities(self.local, self._t, self._x, t_nb, x_nb, self.mode, self.law)
+            t_new, x_new = self._t + scale * self.eps * t_dot, self._x + scale * self.eps * x_dot
         self._residual = float(np.sqrt(np.sum(t_dot**2) + np.sum(x_dot**2)))
-        self._t = self._t + scale * self.eps * t_dot
-        self._x = self._x + scale * self.eps * x_dot
+        if np.all(np.isfinite(t_new)) and np.all(np.isfinite(x_new)):
+            # finite but absurd neighbour values (the wire admits any finite float) can overflow the
+            # law; such a step is not taken, so the estimate stays finite and recovers with sane values
+            self._t, self._x = t_new, x_new
 
     @property
     def t(self) -> np.ndarray:

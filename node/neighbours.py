@@ -32,7 +32,6 @@ class NeighbourTable:
         self._latest: dict[int, Any] = {}
         self._payloads: dict[int, bytes] = {}
         self._received_at: dict[int, float] = {}
-        self._lag: dict[int, float] = {}
         self.neighbours = set(neighbours)
         self.received = 0
         self.bytes = 0
@@ -60,7 +59,6 @@ class NeighbourTable:
             self._latest[key_id] = msg
             self._payloads[key_id] = payload
             self._received_at[key_id] = time.monotonic()
-            self._lag[key_id] = max(0.0, time.time() - msg.stamp)
             self.version += 1
             return True
 
@@ -72,16 +70,6 @@ class NeighbourTable:
         """The number of states accepted so far and a copy of the latest ones."""
         with self._lock:
             return self.version, dict(self._latest)
-
-    def lag(self) -> float:
-        """The largest transport delay among the held values: for each neighbour, its latest
-        accepted message's arrival time minus its stamp (sender's wall clock), in seconds.
-
-        This, not the age of the values, is how stale they are: a neighbour that has not stepped
-        since its last message still has exactly that value, however old its stamp; a value is
-        outdated only while a newer one is in flight."""
-        with self._lock:
-            return max(self._lag.values(), default=0.0)
 
     def held_payload(self, neighbour: int) -> bytes | None:
         """The last accepted payload of ``neighbour`` as received (served to it when it restarts)."""

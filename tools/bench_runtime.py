@@ -5,9 +5,9 @@ converged; per-agent iterations to converge against the synchronous simulator's
 iterations for the same tolerance (ratio); delivered state messages per second; bytes per
 state message; CPU seconds and PSS per agent (read from /proc just before the team is
 stopped).  Each size runs at ``--rate auto`` unless a rate is given: 2 cores carry about
-1000 agent updates/s with their deliveries, and a team asked for more converges far more
-slowly, not faster: rates spread out by degree and messages to starved agents are dropped
-(README, "Runtime benchmark").
+500 agent updates/s with their deliveries and room to spare, and a team asked for more
+converges more slowly, not faster: rates spread out by degree and messages to starved
+agents are dropped (README, "Runtime benchmark").
 """
 
 from __future__ import annotations
@@ -28,14 +28,15 @@ from tools.processes import ProcessGroup
 from tools.simulator import build_problem, run_sync
 
 CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
-# --rate auto: agents × rate ≤ this many updates/s (what 2 cores sustain with room for the
-# deliveries; 100 agents asked for 2000/s got 0.8–12 Hz each and crawled), capped at 100 Hz.
-AUTO_UPDATES_PER_S = 1000.0
+# --rate auto: agents × rate ≤ this many updates/s, capped at 100 Hz.  100 agents on 2 cores:
+# 5 Hz converged 102 s after all alive (ratio 0.57), 10 Hz 262 s (ratio 2.9, the box saturated),
+# 20 Hz crawled (rates 0.8–12 Hz by degree).
+AUTO_UPDATES_PER_S = 500.0
 MAX_AUTO_RATE_HZ = 100.0
 
 
 def auto_rate(agents: int) -> float:
-    """The ``--rate auto`` of a team size: 100 Hz up to 10 agents, then 1000/agents Hz."""
+    """The ``--rate auto`` of a team size: 100 Hz up to 5 agents, then 500/agents Hz."""
     return min(MAX_AUTO_RATE_HZ, AUTO_UPDATES_PER_S / agents)
 
 
@@ -53,7 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agents", default="5,20,50,100", help="comma-separated team sizes")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--rate", type=_rate, default=None, metavar="HZ|auto",
-                   help="agent rate; auto (default): min(100, 1000/agents) Hz, what this 2-core machine sustains")
+                   help="agent rate; auto (default): min(100, 500/agents) Hz, what this 2-core machine sustains")
     p.add_argument("--tol", type=float, default=1e-6)
     p.add_argument("--timeout", type=float, default=300.0, metavar="S", help="per team size")
     p.add_argument("--lease-ms", type=int, default=5000,
