@@ -19,6 +19,7 @@ from pathlib import Path
 from node.errors import SwarmposeError
 from node.scenario import save_scenario
 from tools import generators
+from tools.bench_measures import bytes_received
 from tools.cmd_spawn import spawn, spawn_options
 
 DATASETS = ("parking-garage.g2o", "sphere2500.g2o", "torus3D.g2o")
@@ -46,7 +47,6 @@ def _run(path: Path, workdir: Path, estimator: str, args: argparse.Namespace) ->
         code, report = spawn(str(path), spawn_args, dashboard=False, json_path=None)
     except SwarmposeError as exc:  # an agent failed: record it, go on with the other cases
         return {"estimator": estimator, "converged": False, "error": str(exc)}
-    counters = report["faults"].values()
     start = report.get("first_all_alive_s") or 0.0
     return {
         "estimator": estimator, "agents": report["agents"], "converged": report["converged"], "exit_code": code,
@@ -54,7 +54,7 @@ def _run(path: Path, workdir: Path, estimator: str, args: argparse.Namespace) ->
         "cost": report.get("cost"), "cost_centralized": report.get("cost_centralized"),
         "seconds_after_all_alive": (report["verdict_s"] - start) if report.get("verdict_s") else None,
         "rounds_median": report["iterations"]["median"],
-        "bytes_received_per_agent": sum(int(c.get("bytes", 0)) for c in counters) / max(len(report["faults"]), 1),
+        "bytes_received_per_agent": bytes_received(report) / max(len(report["faults"]), 1),
         "gap_over_time": [(round(h["t"] - start, 2), h["log10_distance"]) for h in report["history"]][::5],
         "error_to_truth": {k: v for k, v in (report.get("error_to_truth") or {}).items() if k != "alignment"} or None,
     }

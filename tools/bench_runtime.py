@@ -23,11 +23,11 @@ import numpy as np
 
 from node.scenario import save_scenario
 from tools import generators
+from tools.bench_measures import bytes_received, cpu_seconds, messages_per_s, pss_mib
 from tools.cmd_spawn import spawn, spawn_options
 from tools.processes import ProcessGroup
 from tools.simulator import build_problem, run_sync
 
-CLOCK_TICKS = 100  # os.sysconf("SC_CLK_TCK") on Linux
 # --rate auto: agents × rate ≤ this many updates/s, capped at 100 Hz.  100 agents on 2 cores:
 # 5 Hz converged 102 s after all alive (ratio 0.57), 10 Hz 262 s (ratio 2.9, the box saturated),
 # 20 Hz crawled (rates 0.8–12 Hz by degree).
@@ -63,17 +63,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _proc_sample(pid: int) -> tuple[float, float]:
-    """(CPU seconds, PSS MiB) of a live process."""
-    stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    cpu = (int(stat[11]) + int(stat[12])) / CLOCK_TICKS
-    pss_kb = 0
-    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-        if line.startswith("Pss:"):
-            pss_kb = int(line.split()[1])
-    return cpu, pss_kb / 1024.0
-
-
 def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, lease_ms: int,
                workdir: Path) -> dict:
     """One team size: spawn it, observe it to ``tol``, sample its processes."""
@@ -87,9 +76,8 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
     def sample(group: ProcessGroup, report: dict) -> None:
         for name, child in group.children.items():
             if name.startswith("agent-") and child.popen.poll() is None:
-                cpu, pss = _proc_sample(child.popen.pid)
-                samples["cpu"].append(cpu)
-                samples["pss"].append(pss)
+                samples["cpu"].append(cpu_seconds(child.popen.pid))
+                samples["pss"].append(pss_mib(child.popen.pid))
 
     args = spawn_options(namespace=f"bench{agents}", logs=str(workdir / f"logs{agents}"), rate=rate, tol=tol,
                          timeout=timeout, lease_ms=lease_ms)
@@ -97,10 +85,6 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
     code, report = spawn(str(path), args, dashboard=False, json_path=None, before_stop=sample)
     wall = time.monotonic() - launched
     msgs = report["messages"]
-    counters = report["faults"].values()
-    total_bytes = sum(int(c.get("bytes", 0)) for c in counters)
-    first_join = min((e["t"] for e in report["events"] if e["event"] == "join"), default=0.0)
-    running_s = (report["verdict_s"] or wall) - first_join
     median_iter = report["iterations"]["median"]
     return {
         "agents": agents,
@@ -113,8 +97,8 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
         "iterations_median": median_iter,
         "sim_sync_iterations": int(sim.iterations),
         "iteration_ratio": (median_iter / sim.iterations) if median_iter and sim.converged else None,
-        "messages_per_s": msgs["received"] / max(running_s, 1e-9),
-        "bytes_per_state_message": total_bytes / max(msgs["received"], 1),
+        "messages_per_s": messages_per_s(report),
+        "bytes_per_state_message": bytes_received(report) / max(msgs["received"], 1),
         "dropped": msgs["dropped"],
         "cpu_s_per_agent": float(np.mean(samples["cpu"])) if samples["cpu"] else None,
         "pss_mib_per_agent": float(np.mean(samples["pss"])) if samples["pss"] else None,

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import subprocess
 import sys
@@ -27,6 +26,7 @@ from pathlib import Path
 from node.errors import SwarmposeError
 from node.scenario import Scenario
 from tools import generators
+from tools.bench_measures import cpu_seconds, messages_per_s
 from tools.inventory import SecuritySpec
 from tools.plan_runner import PlanGroup, observer_command, write_loopback_plan
 
@@ -38,19 +38,17 @@ VARIANTS = {
 ROUTER_START_TIMEOUT_S = 15.0
 OBSERVER_EXIT_GRACE_S = 30.0
 CPU_WINDOW_S = 3.0
-CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
 def _cpu_seconds(pids: list[int]) -> float:
-    """User + system CPU seconds used so far by the live processes ``pids`` (from /proc)."""
-    total = 0
+    """CPU seconds used so far by those of ``pids`` still alive."""
+    total = 0.0
     for pid in pids:
         try:
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+            total += cpu_seconds(pid)
         except OSError:
             continue
-        total += int(fields[11]) + int(fields[12])
-    return total / CLOCK_TICKS
+    return total
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -93,13 +91,11 @@ def run_once(scenario: Scenario, security: SecuritySpec, workdir: Path, rate: fl
     if not report_path.exists():
         raise SwarmposeError(f"bench tls: the observer wrote no report: {observer.tail(3)}")
     report = json.loads(report_path.read_text())
-    first_join = min((e["t"] for e in report["events"] if e["event"] == "join"), default=0.0)
-    running_s = (report["verdict_s"] or report["wall_s"]) - first_join
     return {
         "converged": bool(report["converged"]),
         "launch_to_converged_s": report["verdict_s"] if report["converged"] else None,
         "all_alive_to_converged_s": report["converged_after_all_alive_s"],
-        "messages_per_s": report["messages"]["received"] / max(running_s, 1e-9),
+        "messages_per_s": messages_per_s(report),
         "cpu_cores_converged": cpu_cores,
         "dropped": report["messages"]["dropped"],
     }

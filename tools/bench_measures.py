@@ -1,0 +1,35 @@
+"""What the team benchmarks read off a run: CPU and memory of its processes (from /proc), and
+the delivery figures derived from the observer's report (README, "Observer report")."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds a live process has used so far (OSError once it is gone)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def pss_mib(pid: int) -> float:
+    """Proportional set size of a live process, MiB (shared pages split among their users)."""
+    for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+        if line.startswith("Pss:"):
+            return int(line.split()[1]) / 1024.0
+    return 0.0
+
+
+def bytes_received(report: dict) -> int:
+    """State-message bytes all agents received (the sum of their ``bytes`` counters)."""
+    return sum(int(c.get("bytes", 0)) for c in report["faults"].values())
+
+
+def messages_per_s(report: dict) -> float:
+    """Delivered state messages per second, from the first join to the verdict (or the end)."""
+    first_join = min((e["t"] for e in report["events"] if e["event"] == "join"), default=0.0)
+    running_s = (report["verdict_s"] or report["wall_s"]) - first_join
+    return report["messages"]["received"] / max(running_s, 1e-9)
