@@ -181,7 +181,7 @@ class GaussNewtonEstimator:
     def step(self, latest: Mapping[int, PoseState], scale: float = 1.0) -> None:
         for msg in latest.values():
             self.gn.receive(GNMessage(msg.id, msg.k, msg.phase, msg.settled, msg.ids, msg.t, msg.R))
-        if self.gn.ready:
+        if self.gn.may_step():
             report = self.gn.step(scale)
             self._residual = report.change if report.change is not None else report.report.cost_before - report.report.cost_after
 

@@ -227,11 +227,6 @@ class GaussNewtonAgent:
         """Take a neighbour's message (older or repeated versions are ignored); True if stored."""
         return self.foreign.receive(msg)
 
-    def resume_version(self, version: int) -> None:
-        """Continue the version numbering of a previous incarnation (a restarted agent), so that its
-        neighbours accept its messages and the precedence rule of :meth:`may_step` stays consistent."""
-        self.version = max(self.version, int(version))
-
     def _payload(self) -> tuple[np.ndarray, np.ndarray]:
         """The own ``(t, matrix)`` the messages carry in the current phase."""
         if self._gn is not None:

@@ -148,23 +148,24 @@ def build_local_graph(graph: PoseGraph, owner: np.ndarray, agent: int, initial_t
     peer = owner[other_end]
     receives = {int(a): np.unique(other_end[peer == a]) for a in np.unique(peer)}
     sends = {int(a): np.unique(own_end[peer == a]) for a in np.unique(peer)}
-    anchored = poses == ANCHOR_POSE
-    _check_constrained(local, k, anchored, agent)
-    return LocalGraph(agent=int(agent), poses=poses, foreign=foreign, graph=local,
-                      anchored=anchored, initial_t=np.array(initial_t[poses], dtype=np.float64),
-                      initial_R=np.array(initial_R[poses], dtype=np.float64), receives=receives, sends=sends)
+    result = LocalGraph(agent=int(agent), poses=poses, foreign=foreign, graph=local,
+                        anchored=poses == ANCHOR_POSE, initial_t=np.array(initial_t[poses], dtype=np.float64),
+                        initial_R=np.array(initial_R[poses], dtype=np.float64), receives=receives, sends=sends)
+    _check_constrained(result)
+    return result
 
 
-def _check_constrained(local: PoseGraph, k: int, anchored: np.ndarray, agent: int) -> None:
-    """Every connected group of own poses must reach a foreign pose (or, in a team of one, hold
-    the anchor); otherwise its block system is singular — the team graph is disconnected."""
-    _, label = csgraph.connected_components(adjacency(local.n, local.i, local.j), directed=False)
-    held = np.concatenate([anchored if local.n == k else np.zeros(k, dtype=bool), np.ones(local.n - k, dtype=bool)])
+def _check_constrained(local: LocalGraph) -> None:
+    """Every connected group of own poses must reach a vertex the Gauss–Newton and position phases
+    hold (:meth:`LocalGraph.free`: a foreign pose, or the anchor in a team of one); otherwise its
+    block system is singular — the team graph is disconnected."""
+    g = local.graph
+    _, label = csgraph.connected_components(adjacency(g.n, g.i, g.j), directed=False)
     reached = np.zeros(label.max() + 1, dtype=bool)
-    reached[label[held]] = True
-    loose = np.flatnonzero(~reached[label[:k]])
+    reached[label[~local.free(anchor=False)]] = True
+    loose = np.flatnonzero(~reached[label[: local.k]])
     if loose.size:
-        raise SwarmposeError(f"agent {agent}: {loose.size} of its poses are joined to no other agent's pose "
+        raise SwarmposeError(f"agent {local.agent}: {loose.size} of its poses are joined to no other agent's pose "
                              "(the team graph is disconnected)")
 
 
