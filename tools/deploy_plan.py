@@ -203,11 +203,13 @@ def _unit(description: str, inv: Inventory, argv: list[str], after: list[str]) -
     )
 
 
-def _commands_sh(what: str, background: list[list[str]], foreground: list[str] | None = None) -> str:
-    """A shell script starting ``background`` (a pause after each) and then ``foreground``."""
+def _write_commands(directory: Path, what: str, background: list[list[str]], foreground: list[str] | None = None) -> None:
+    """``commands.sh`` (executable) in ``directory``: starts ``background`` (a pause after each),
+    then ``foreground``."""
     body = "".join(f"{shlex.join(argv)} &\nsleep 2\n" for argv in background)
     body += f"{shlex.join(foreground)}\n" if foreground else "wait\n"
-    return (
+    script = directory / "commands.sh"
+    script.write_text(
         "#!/bin/sh\n"
         f"# {what} (written by `swarmpose deploy plan`): one long-running process per line.\n"
         "# Paths are relative to this directory; Ctrl-C stops everything this script started.\n"
@@ -216,6 +218,7 @@ def _commands_sh(what: str, background: list[list[str]], foreground: list[str] |
         "trap 'trap - INT TERM EXIT; kill 0' INT TERM EXIT\n"
         f"{body}"
     )
+    script.chmod(0o755)
 
 
 def _readme(inv: Inventory, host: Host, inbound: list[str]) -> str:
@@ -278,8 +281,7 @@ def _write_host(inv: Inventory, scenario: Scenario, host: Host, d: Path, pki: Pk
         _secrets(d, passwords, own, dictionary)
     router = router_argv(inv, host)
     agents = {str(a): agent_argv(inv, a) for a in host.agents}
-    (d / "commands.sh").write_text(_commands_sh(f"Host {host.name}", [router, *agents.values()]))
-    (d / "commands.sh").chmod(0o755)
+    _write_commands(d, f"Host {host.name}", [router, *agents.values()])
     systemd = d / "systemd"
     systemd.mkdir()
     (systemd / "swarmpose-router.service").write_text(
@@ -306,8 +308,7 @@ def _write_observer(inv: Inventory, scenario: Scenario, d: Path, pki: Pki | None
     if inv.security.auth:
         _secrets(d, passwords, {"observer.password": OBSERVER}, None)
     argv = observer_argv(inv, len(scenario.agents()))
-    (d / "commands.sh").write_text(_commands_sh("The observer", [], argv))
-    (d / "commands.sh").chmod(0o755)
+    _write_commands(d, "The observer", [], argv)
     return {"dir": d.name, "router": router_host.name, "command": argv}
 
 

@@ -233,8 +233,7 @@ class Observer:
         self.options = options
         self.reference_factory = reference_factory
         self.reference = None
-        self.history: list[float] = []
-        self.history_t: list[float] = []
+        self.history: list[tuple[float, float]] = []  # (elapsed s, log10 distance) per evaluation
         self.distance: float | None = None
         self.residual: float | None = None
         self.estimates: dict[int, wire.State] = {}
@@ -282,8 +281,7 @@ class Observer:
             return self._check_timeout()
         ids = self.reference.agents
         self.distance, self.per_agent, self.residual = self.reference.evaluate(self.estimates)
-        self.history.append(log10_or_nan(self.distance))
-        self.history_t.append(self.elapsed())
+        self.history.append((self.elapsed(), log10_or_nan(self.distance)))
         alive = self.feed.alive_now()
         if set(ids) <= alive:
             if self.all_alive_s is None:
@@ -348,7 +346,7 @@ class Observer:
         events = [f"{t:7.2f}s {kind} agent {a}" for t, kind, a in self.feed.event_log()]
         total = len(self.reference.agents) if self.reference else max(len(ids), self.options.expected_agents or 0)
         return Snapshot(namespace=self.options.namespace, total=total, alive=len(alive & set(ids)) if ids else len(alive),
-                        elapsed_s=self.elapsed(), distance=self.distance, history=self.history[-200:], rows=rows,
+                        elapsed_s=self.elapsed(), distance=self.distance, history=[h for _, h in self.history[-200:]], rows=rows,
                         diagnosis=self.diagnosis(), verdict=self.verdict, events=events)
 
     def report(self) -> dict[str, Any]:
@@ -380,7 +378,7 @@ class Observer:
             "equilibrium": None,
             "error_to_truth": None,
             "events": [{"t": t, "event": kind, "agent": a} for t, kind, a in self.feed.event_log()],
-            "history": [{"t": t, "log10_distance": h} for t, h in list(zip(self.history_t, self.history))[::10]],
+            "history": [{"t": t, "log10_distance": h} for t, h in self.history[::10]],
             "faults": {str(a): {**s.get("counters", {}), "stale": s.get("stale"), "resumed_from": s.get("resumed_from"),
                                 "inc": s.get("inc")} for a, s in sorted(status.items())},
         }
