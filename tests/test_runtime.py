@@ -17,7 +17,8 @@ import pytest
 from node import zconfig
 from node.scenario import save_scenario
 from tests.runtime_helpers import (
-    REPO, distance_to_equilibrium_set, processes_matching, spawn_team, unique_namespace, wait_until_gone,
+    REPO, distance_to_equilibrium_set, processes_matching, spawn_team, swarmpose, unique_namespace,
+    wait_until_gone,
 )
 from tools import generators
 from tools.observer import TeamFeed
@@ -131,8 +132,6 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
     """``bench runtime`` on the smallest size: converged real processes, at the auto rate for 5
     agents (100 Hz), state messages within the 100-byte budget, the simulator's iterations as the
     baseline of the ratio, no leave event, and per-agent CPU/PSS sampled from /proc."""
-    from tests.runtime_helpers import swarmpose
-
     out = tmp_path / "bench.json"
     proc = swarmpose("bench", "runtime", "--agents", "5", "--timeout", "60", "--json", str(out), timeout=150.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -150,8 +149,6 @@ def test_demo_the_readme_main_command_converges_and_reports(tmp_path):
     """``swarmpose demo`` (README's main command) without the dashboard: the paper ring of the
     given size and seed, full pose, converged on the simulator's own Theorem 3 set for that
     scenario, with the summary and the error-to-truth line printed; nothing left running."""
-    from tests.runtime_helpers import swarmpose
-
     out = tmp_path / "demo.json"
     proc = swarmpose("demo", "--agents", "6", "--seed", "3", "--no-dashboard", "--json", str(out), timeout=120.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
