@@ -146,16 +146,18 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
 
 
 def test_demo_the_readme_main_command_converges_and_reports(tmp_path):
-    """``swarmpose demo`` (README's main command) without the dashboard: the paper ring of the
-    given size and seed, full pose, converged on the simulator's own Theorem 3 set for that
-    scenario, with the summary and the error-to-truth line printed; nothing left running."""
+    """``swarmpose demo`` as README gives it (defaults: the 5-agent ring of seed 1, full pose), without
+    the dashboard: converged on the simulator's own Theorem 3 set for that scenario, with the summary
+    and the error-to-truth line printed; nothing left running.  (Not any ring: with uniformly random
+    orientations the rotation equilibrium can lie outside the region where the paper proves
+    convergence, and the 6-agent ring of seed 3 diverges in about one run of ten — README.)"""
     out = tmp_path / "demo.json"
-    proc = swarmpose("demo", "--agents", "6", "--seed", "3", "--no-dashboard", "--json", str(out), timeout=120.0)
+    proc = swarmpose("demo", "--no-dashboard", "--json", str(out), timeout=120.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads(out.read_text())
-    assert report["converged"] and report["agents"] == 6 and report["alive"] == 6
-    scenario = tmp_path / "ring6.json"
-    save_scenario(generators.paper_ring(6, seed=3), scenario)
+    assert report["converged"] and report["agents"] == 5 and report["alive"] == 5
+    scenario = tmp_path / "ring5.json"
+    save_scenario(generators.paper_ring(5, seed=1), scenario)
     assert distance_to_equilibrium_set(scenario, report, "pose") < 1e-6
     assert "converged" in proc.stdout and "error to truth" in proc.stdout
     assert not wait_until_gone("--namespace demo", 5.0)

@@ -8,7 +8,7 @@ then measures the team's distance to the set (:func:`tools.simulator.evaluate`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -137,7 +137,7 @@ class ConsensusReference:
 
     def error_to_truth(self, estimates: Mapping[int, State]) -> dict[str, object] | None:
         """Frame-free error to the scenario's ground truth (None without one)."""
-        return error_to_truth(self.problem, *self._stack(estimates), self.graph)
+        return _unless_diverged(lambda: error_to_truth(self.problem, *self._stack(estimates), self.graph))
 
 
 class GaussNewtonReference:
@@ -201,7 +201,19 @@ class GaussNewtonReference:
         if sc is None or sc.truth_t is None or sc.n != self.graph.n:
             return None
         t, R = self._poses(estimates)
-        return pose_error_to_truth(sc.truth_t, sc.truth_R, t, project(R), np.asarray(sc.edges), self.graph)
+        return _unless_diverged(
+            lambda: pose_error_to_truth(sc.truth_t, sc.truth_R, t, project(R), np.asarray(sc.edges), self.graph))
+
+
+def _unless_diverged(errors: Callable[[], dict[str, object] | None]) -> dict[str, object] | None:
+    """``errors()``, or None when a diverged team's estimates — finite, so the wire admitted them,
+    but up to ~1e308 — overflow the alignment (its SVD does not converge on infinities): the
+    observer must still write its report."""
+    with np.errstate(all="ignore"):
+        try:
+            return errors()
+        except np.linalg.LinAlgError:
+            return None
 
 
 def make_reference(meas: Mapping[int, Any], scenario: Scenario | None = None):
