@@ -41,8 +41,10 @@ from node.telemetry import Telemetry
 HANDSHAKE_RETRY_S = 0.25
 # An agent with no news republishes its state this often (late joiners, observers).
 HEARTBEAT_S = 0.2
-# With --rate 0, how long an agent with no news waits before looking again.
+# With --rate 0, an agent with no news sleeps until a state arrives, but looks again after
+# NEWS_WAIT_S (stop requests, heartbeat) — or IDLE_WAIT_S while injected delays hold states back.
 IDLE_WAIT_S = 0.0005
+NEWS_WAIT_S = 0.05
 RESUME_QUERY_TIMEOUT_S = 1.0
 INTERVAL_SMOOTHING = 0.9
 # Neighbour values up to this many of the agent's own step intervals old count as fresh.
@@ -98,14 +100,15 @@ class Agent:
         self.phase = "handshake"
         self.resumed_from: int | None = None
         self.stop = threading.Event()
+        self._news = threading.Event()  # set when a neighbour's state is accepted
         self._rate = 0.0
         self._meas_payload = estimator.meas_payload()
 
     # -- Zenoh callbacks ----------------------------------------------------------------
     def _on_state(self, j: int, sample: zenoh.Sample) -> None:
         payload = sample.payload.to_bytes()
-        if self.options.faults.admit(j, payload):
-            self.table.offer(j, payload)
+        if self.options.faults.admit(j, payload) and self.table.offer(j, payload):
+            self._news.set()
 
     def _on_meas_query(self, query: zenoh.Query) -> None:
         query.reply(f"{self.prefix}/agent/{self.me}/meas", self._meas_payload)
@@ -208,7 +211,10 @@ class Agent:
                 *(session.declare_queryable(f"{self.prefix}/agent/{j}/state",
                                             lambda query, j=j: self._on_held_state_query(j, query)) for j in nbrs),
             ]
-            publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True)
+            # A lock-step estimator cannot skip a message: block rather than drop when the link is busy.
+            congestion = zenoh.CongestionControl.BLOCK if self.estimator.lockstep else zenoh.CongestionControl.DROP
+            publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True,
+                                                  congestion_control=congestion)
 
             def publish() -> None:
                 publisher.put(self.estimator.state_payload(self.incarnation, self.iteration, time.time()))
@@ -254,17 +260,20 @@ class Agent:
                     break
                 self.phase = "running"
                 next_tick = time.monotonic()
+            self._news.clear()
             version, latest = self.table.snapshot()
-            if version != used_version and neighbours <= latest.keys():
+            stepped = version != used_version and neighbours <= latest.keys()
+            if stepped:
                 started = time.perf_counter()
-                self.estimator.step(latest, delay_damping(latest, interval))
+                changed = self.estimator.step(latest, delay_damping(latest, interval))
                 interval = INTERVAL_SMOOTHING * interval + (1 - INTERVAL_SMOOTHING) * (started - last_step)
                 last_step = started
                 used_version = version
                 self.iteration += 1
                 window_count += 1
-                publish()
-                last_publish = time.monotonic()
+                if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
+                    publish()
+                    last_publish = time.monotonic()
                 if telemetry is not None:
                     telemetry.row(self.iteration, time.perf_counter() - started, self.table.counters(),
                                   opts.faults.injected_drops, len(self.table.heard_within(opts.stale_after_s)),
@@ -280,6 +289,10 @@ class Agent:
             delay = next_tick - now
             if delay > 0:
                 self.stop.wait(delay)
+            elif not stepped:
+                next_tick = now
+                # nothing new: sleep until a neighbour's state arrives (held-back faulty deliveries
+                # are released by this loop, so then look again soon)
+                self._news.wait(IDLE_WAIT_S if opts.faults.delaying else NEWS_WAIT_S)
             else:
                 next_tick = now
-                self.stop.wait(IDLE_WAIT_S if version == used_version else 0.0)

@@ -9,7 +9,7 @@ from node.agent import Agent, AgentOptions
 from node.faults import Delay, Pause, ReceiveFaults
 from node.lifecycle import stop_on_signals, watch_parent
 from node.estimators import (
-    CONSISTENCY_OPTIONS, ESTIMATORS, MODES, TRANSLATION_LAWS, make_estimator, make_gauss_newton,
+    CONSISTENCY_OPTIONS, ESTIMATORS, GN_METHODS, MODES, TRANSLATION_LAWS, make_estimator, make_gauss_newton,
 )
 from node.agent_config import classify_configs
 from node.errors import SwarmposeError
@@ -18,20 +18,34 @@ from node.scenario import load_scenario
 from node.security import add_security_options, security_from_args
 
 
+DEFAULT_RATE_HZ = 100.0
+
+
 def add_estimator_options(p: argparse.ArgumentParser) -> None:
     """Flags shared by ``agent``, ``spawn`` and ``demo``."""
     p.add_argument("--estimator", choices=ESTIMATORS, default="consensus",
                    help="consensus (the paper's law) or gauss-newton (distributed maximum likelihood, owners)")
     p.add_argument("--gn-init", choices=["chordal", "given"], default="chordal",
                    help="gauss-newton start: distributed chordal initialisation, or the scenario's initial estimate")
+    p.add_argument("--gn-method", choices=GN_METHODS, default="block",
+                   help="gauss-newton: barrier-free block updates, or lock-step PS with two-level CG (docs/distributed.md)")
     p.add_argument("--mode", choices=MODES, default="pose",
                    help="translation: rotations known (paper case 1); rotation: law (3b); pose: (3b)+(21)")
     p.add_argument("--translation-law", choices=TRANSLATION_LAWS, default="21")
     p.add_argument("--consistency", choices=CONSISTENCY_OPTIONS, default="pairwise")
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="update rate; 0 = as fast as possible")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help=f"update rate; 0 = as fast as possible (default {DEFAULT_RATE_HZ:g}, and 0 for the "
+                        "lock-step --gn-method two-level, whose stages only wait for messages)")
     p.add_argument("--step-size", type=float, default=None, metavar="EPS", help="Euler step ε (default: the safe rule)")
     p.add_argument("--lease-ms", type=int, default=zconfig.DEFAULT_LEASE_MS,
                    help="Zenoh link lease: a frozen agent is seen as gone after about this long")
+
+
+def update_rate(args: argparse.Namespace) -> float:
+    """The agents' update rate: ``--rate``, else 0 for the two-level method, else the default."""
+    if args.rate is not None:
+        return args.rate
+    return 0.0 if args.estimator == "gauss-newton" and args.gn_method == "two-level" else DEFAULT_RATE_HZ
 
 
 def add_fault_options(p: argparse.ArgumentParser) -> None:
@@ -98,12 +112,12 @@ def run(args: argparse.Namespace) -> int:
     if args.estimator == "gauss-newton":
         if args.scenario is None or args.id is None:
             raise SwarmposeError("--estimator gauss-newton runs from --scenario FILE --id I")
-        estimator = make_gauss_newton(load_scenario(args.scenario), args.id, args.gn_init)
+        estimator = make_gauss_newton(load_scenario(args.scenario), args.id, args.gn_init, args.gn_method)
     else:
         estimator = make_estimator(_problem(args, agent_file), args.estimator, args.mode, args.translation_law,
                                    args.consistency, args.step_size)
     options = AgentOptions(
-        namespace=args.namespace, connect=args.connect or [], config_file=zenoh_file, rate_hz=args.rate,
+        namespace=args.namespace, connect=args.connect or [], config_file=zenoh_file, rate_hz=update_rate(args),
         lease_ms=args.lease_ms, handshake_timeout_s=args.handshake_timeout, stale_after_s=args.stale_after,
         faults=ReceiveFaults(args.loss, Delay.parse(args.delay) if args.delay else Delay(), args.seed),
         pause=Pause.parse(args.pause_after) if args.pause_after else None,

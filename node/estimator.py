@@ -12,8 +12,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Protocol
 
-import numpy as np
-
 from node.wire import MeasurementSet, Rejected
 
 
@@ -23,6 +21,9 @@ class Estimator(Protocol):
     agent: int
     neighbours: list[int]
     handshake: bool  # whether start() needs the neighbours' ``meas`` replies
+    # whether the estimator runs in lock-step stages (two-level): every stage waits for the
+    # neighbours' messages, so the transport must not drop them under load (Zenoh's default)
+    lockstep: bool
 
     def decode_state(self, payload: bytes, key_id: int) -> Any | Rejected:
         """Validate a neighbour's (or, when resuming, its own) state payload."""
@@ -42,10 +43,12 @@ class Estimator(Protocol):
     def resume(self, own_state: Any) -> None:
         """Take up a previously published state of this agent (a restart, before start())."""
 
-    def step(self, latest: Mapping[int, Any], scale: float = 1.0) -> None:
+    def step(self, latest: Mapping[int, Any], scale: float = 1.0) -> bool | None:
         """One asynchronous update with the latest state received from every neighbour.
 
-        ``scale`` ∈ (0, 1] shrinks the step when the neighbour values are old (delays).
+        ``scale`` ∈ (0, 1] shrinks the step when the neighbour values are old (delays).  False
+        means the update produced nothing new to send (the transport then only re-sends its last
+        message at the heartbeat); None or True, publish now.
         """
 
     def residual(self) -> float:

@@ -19,17 +19,20 @@ from node.gn_agent import AgentOptions as GNOptions
 from node.gn_agent import GaussNewtonAgent
 from node.gn_agent import StateMessage as GNMessage
 from node.local import LocalProblem
-from node.local_graph import LocalGraph, local_graph
+from node.bsp import StageMessage
+from node.local_graph import LocalGraph, local_graph, owners
 from node.scenario import Scenario
+from node.two_level_agent import TwoLevelAgent
 from node.wire import (
-    MeasurementSet, PoseState, Rejected, State, decode_pose_state, decode_state, encode_measurements, encode_pose_state,
-    encode_pose_measurements, encode_state,
+    MeasurementSet, PoseState, Rejected, StageState, State, decode_pose_state, decode_stage_state, decode_state,
+    encode_measurements, encode_pose_measurements, encode_pose_state, encode_stage_state, encode_state,
 )
 
 ESTIMATORS = ("consensus", "gauss-newton")
+GN_METHODS = ("block", "two-level")
 
-__all__ = ["ESTIMATORS", "MODES", "TRANSLATION_LAWS", "CONSISTENCY_OPTIONS", "ConsensusEstimator",
-           "GaussNewtonEstimator", "make_estimator"]
+__all__ = ["ESTIMATORS", "GN_METHODS", "MODES", "TRANSLATION_LAWS", "CONSISTENCY_OPTIONS", "ConsensusEstimator",
+           "GaussNewtonEstimator", "TwoLevelEstimator", "make_estimator", "make_gauss_newton"]
 
 
 class ConsensusEstimator:
@@ -64,6 +67,7 @@ class ConsensusEstimator:
         self.agent = problem.agent
         self.neighbours = problem.neighbours.tolist()
         self.handshake = True
+        self.lockstep = False
 
     def decode_state(self, payload: bytes, key_id: int) -> State | Rejected:
         return decode_state(payload, key_id, self.problem.dimension)
@@ -128,6 +132,16 @@ class ConsensusEstimator:
         return self._residual
 
 
+def _pose_measurements(local: LocalGraph) -> bytes:
+    """The ``meas`` reply of a robot-trajectory agent: its poses and the measurements whose first
+    pose it owns (each counted once in the team)."""
+    g = local.graph
+    own = g.i < local.k
+    ids = np.concatenate([local.poses, local.foreign])
+    return encode_pose_measurements(local.agent, g.dimension, local.poses, local.neighbours, ids[g.i[own]],
+                                    ids[g.j[own]], g.t[own], g.R[own], g.kappa[own], g.tau[own])
+
+
 class GaussNewtonEstimator:
     """One robot-trajectory agent running the distributed block Gauss–Newton estimator.
 
@@ -147,13 +161,9 @@ class GaussNewtonEstimator:
         self.agent = local.agent
         self.neighbours = list(local.neighbours)
         self.handshake = False
+        self.lockstep = False
         self._residual = float("nan")
-        g = local.graph
-        own = g.i < local.k  # measurements whose first pose this agent owns (counted once in the team)
-        ids = np.concatenate([local.poses, local.foreign])
-        self._meas = encode_pose_measurements(
-            self.agent, g.dimension, local.poses, self.neighbours, ids[g.i[own]], ids[g.j[own]], g.t[own], g.R[own],
-            g.kappa[own], g.tau[own])
+        self._meas = _pose_measurements(local)
 
     def decode_state(self, payload: bytes, key_id: int) -> PoseState | Rejected:
         return decode_pose_state(payload, key_id, self.local.dimension)
@@ -189,6 +199,58 @@ class GaussNewtonEstimator:
         return self._residual
 
 
+class TwoLevelEstimator:
+    """One robot-trajectory agent running the ``two-level`` method of the ``gauss-newton`` estimator.
+
+    The maths is :class:`node.two_level_agent.TwoLevelAgent` (the chordal start and PS, every
+    linear system solved by two-level conjugate gradients over bulk-synchronous stages).  Its
+    state message is the stage message of :mod:`node.bsp` (``wire.encode_stage_state``); ``meas``
+    and ``estimate`` are those of the block method, so the observer treats both alike.  A step
+    hands every neighbour's newest message to the stage runner and completes what it can; the
+    transport's heartbeat re-sends the latest message, which is all a lost one costs.
+    """
+
+    def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal") -> None:
+        self.local = local
+        self.agent = local.agent
+        self.neighbours = list(local.neighbours)
+        self.handshake = False
+        self.lockstep = True
+        self.method = TwoLevelAgent(local, team, init)
+        self._meas = _pose_measurements(local)
+
+    def decode_state(self, payload: bytes, key_id: int) -> StageState | Rejected:
+        return decode_stage_state(payload, key_id)
+
+    def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
+        msg = self.method.message()
+        return encode_stage_state(self.agent, inc, k, stamp, msg.stage, msg.current, msg.previous)
+
+    def meas_payload(self) -> bytes:
+        return self._meas
+
+    def estimate_payload(self) -> bytes:
+        t, R = self.method.estimate()
+        return encode_pose_state(self.agent, 0, self.method.runner.stage, 0.0, self.method.phase, self.method.done,
+                                 self.local.poses, t, R)
+
+    def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
+        """Nothing to exchange: the local graph came with the agent's own data."""
+
+    def resume(self, own_state: StageState) -> None:
+        """Stages run in lock-step from the start: a restarted agent cannot take up a stage again."""
+
+    def step(self, latest: Mapping[int, StageState], scale: float = 1.0) -> bool:
+        """Whether a stage was completed or the gather in progress learnt a contribution."""
+        for msg in latest.values():
+            self.method.receive(StageMessage(msg.id, msg.stage, msg.current, msg.previous))
+        return self.method.advance()
+
+    def residual(self) -> float:
+        """The team's cost at the last accepted Gauss–Newton step (NaN before)."""
+        return float("nan") if self.method.cost is None else self.method.cost
+
+
 def make_estimator(problem: LocalProblem, estimator: str, mode: str, law: str, consistency: str,
                    step_size: float | None) -> ConsensusEstimator:
     """The consensus estimator named on the command line (``gauss-newton`` is built from a scenario)."""
@@ -197,6 +259,14 @@ def make_estimator(problem: LocalProblem, estimator: str, mode: str, law: str, c
     return ConsensusEstimator(problem, mode, law, consistency, step_size)
 
 
-def make_gauss_newton(scenario: Scenario, agent: int, init: str = "chordal") -> GaussNewtonEstimator:
-    """The ``gauss-newton`` estimator of ``agent`` (one of the scenario's owners)."""
-    return GaussNewtonEstimator(local_graph(scenario, agent), GNOptions(init=init))
+def make_gauss_newton(scenario: Scenario, agent: int, init: str = "chordal",
+                      method: str = "block") -> GaussNewtonEstimator | TwoLevelEstimator:
+    """The ``gauss-newton`` estimator of ``agent`` (one of the scenario's owners), by ``method``:
+    ``block`` (barrier-free block updates) or ``two-level`` (lock-step PS with two-level CG).
+    The team list is all the two-level agents read of the others."""
+    if method not in GN_METHODS:
+        raise SwarmposeError(f"unknown gauss-newton method {method!r}; available: {', '.join(GN_METHODS)}")
+    local = local_graph(scenario, agent)
+    if method == "two-level":
+        return TwoLevelEstimator(local, sorted(set(owners(scenario).tolist())), init)
+    return GaussNewtonEstimator(local, GNOptions(init=init))

@@ -74,7 +74,12 @@ class ReceiveFaults:
 
     @property
     def active(self) -> bool:
-        return self.loss > 0.0 or self.delay.mean_s > 0.0 or self.delay.jitter_s > 0.0
+        return self.loss > 0.0 or self.delaying
+
+    @property
+    def delaying(self) -> bool:
+        """Whether received payloads are held back (released by :meth:`due`)."""
+        return self.delay.mean_s > 0.0 or self.delay.jitter_s > 0.0
 
     def admit(self, key_id: int, payload: bytes) -> bool:
         """True if the payload goes through now; False if it was dropped or is held back."""

@@ -34,6 +34,8 @@ from typing import Any
 import msgpack
 import numpy as np
 
+from node.bsp import DONE, EXCHANGE, GATHER, StagePayload
+
 VERSION = 1
 MAX_STATE_BYTES = 4096
 MAX_MEAS_BYTES = 1 << 22
@@ -78,14 +80,14 @@ class MeasurementSet:
     known_R: np.ndarray | None = None
 
 
-def _unpack(payload: bytes, max_array: int) -> Any:
+def _unpack(payload: bytes, max_array: int, max_bin: int = 0) -> Any:
     """msgpack with every container and string length capped (the caller caps the bytes)."""
     return msgpack.unpackb(
         payload,
         raw=False,
         strict_map_key=True,
         max_str_len=256,
-        max_bin_len=0,
+        max_bin_len=max_bin,
         max_array_len=max_array,
         max_map_len=32,
         max_ext_len=0,
@@ -293,12 +295,13 @@ def encode_pose_state(agent: int, inc: int, k: int, stamp: float, phase: str, se
     })
 
 
-def _envelope(payload: bytes, key_id: int, limit: int, keys: set[str], max_array: int = 9 * MAX_POSES) -> dict | Rejected:
+def _envelope(payload: bytes, key_id: int, limit: int, keys: set[str], max_array: int = 9 * MAX_POSES,
+              max_bin: int = 0) -> dict | Rejected:
     """Size, msgpack, map, schema version, required keys, integer ``id`` matching the key."""
     if len(payload) > limit:
         return Rejected("oversize")
     try:
-        msg = _unpack(payload, max_array)
+        msg = _unpack(payload, max_array, max_bin)
     except Exception:
         return Rejected("msgpack")
     if not isinstance(msg, dict):
@@ -399,3 +402,117 @@ def decode_any_measurements(payload: bytes, key_id: int) -> MeasurementSet | Pos
         return first
     second = decode_pose_measurements(payload, key_id)
     return first if isinstance(second, Rejected) else second
+
+
+# -- two-level method (node.two_level_agent): stage messages on the same ``state`` key --------
+# state:    {"v": 1, "id", "inc", "k", "stamp", "stage": int, "cur": P, "prev": P | null}
+#           P = {"kind": "exchange", "ids": [pose ids], "width": w, "rows": bin(w·len(ids) float64)}
+#             | {"kind": "gather", "known": [[agent id, bin(float64)], ...]} | {"kind": "done"}
+#           (float arrays as little-endian float64 bytes: a Gauss–Newton exchange carries 6 floats
+#           a separator pose every CG iteration, and decoding lists of floats dominated the agents'
+#           time — 30 % of it on parking-garage in 16 agents)
+
+MAX_STAGE_BYTES = 1 << 24
+MAX_STAGE_ENTRIES = 1 << 20
+MAX_STAGE_WIDTH = 4096
+FLOAT64 = np.dtype("<f8")
+
+
+def _float_bytes(values: np.ndarray) -> bytes:
+    return np.ascontiguousarray(values, dtype=FLOAT64).tobytes()
+
+
+def _float_array(value: Any, length: int | None) -> np.ndarray | Rejected:
+    """float64 values from msgpack bytes: the right length and all finite."""
+    if not isinstance(value, bytes):
+        return Rejected("type")
+    if len(value) % FLOAT64.itemsize or (length is not None and len(value) != length * FLOAT64.itemsize):
+        return Rejected("shape")
+    arr = np.frombuffer(value, dtype=FLOAT64).astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        return Rejected("nonfinite")
+    return arr
+
+
+@dataclass(frozen=True)
+class StageState:
+    """A decoded stage message of the ``two-level`` method (``node.bsp.StageMessage`` + transport)."""
+
+    id: int
+    inc: int
+    k: int
+    stamp: float
+    stage: int
+    current: StagePayload
+    previous: StagePayload | None
+
+
+def _pack_stage_payload(payload: StagePayload | None) -> dict | None:
+    if payload is None:
+        return None
+    if payload.kind == "exchange":
+        rows = np.asarray(payload.rows, dtype=np.float64)
+        return {"kind": "exchange", "ids": [int(v) for v in payload.ids], "width": int(rows.shape[1]),
+                "rows": _float_bytes(rows)}
+    if payload.kind == "gather":
+        return {"kind": "gather", "known": [[int(a), _float_bytes(v)] for a, v in payload.known.items()]}
+    return {"kind": payload.kind}
+
+
+def encode_stage_state(agent: int, inc: int, k: int, stamp: float, stage: int, current: StagePayload,
+                       previous: StagePayload | None) -> bytes:
+    """Pack a stage message (float64 lists)."""
+    return msgpack.packb({"v": VERSION, "id": agent, "inc": inc, "k": k, "stamp": float(stamp), "stage": int(stage),
+                          "cur": _pack_stage_payload(current), "prev": _pack_stage_payload(previous)})
+
+
+def _stage_payload(value: Any) -> StagePayload | Rejected:
+    if not isinstance(value, dict) or value.get("kind") not in (EXCHANGE, GATHER, DONE):
+        return Rejected("schema")
+    if value["kind"] == DONE:
+        return StagePayload(DONE)
+    if value["kind"] == EXCHANGE:
+        if not {"ids", "width", "rows"} <= value.keys():
+            return Rejected("schema")
+        ids = _ids(value["ids"])
+        width = value["width"]
+        if isinstance(ids, Rejected) or not _is_int(width) or not 0 <= width <= MAX_STAGE_WIDTH:
+            return Rejected("type")
+        rows = _float_array(value["rows"], ids.size * width)
+        if isinstance(rows, Rejected):
+            return rows
+        return StagePayload(EXCHANGE, ids=ids, rows=rows.reshape(ids.size, width))
+    known = value.get("known")
+    if not isinstance(known, list):
+        return Rejected("schema")
+    out: dict[int, np.ndarray] = {}
+    for entry in known:
+        if not (isinstance(entry, list) and len(entry) == 2 and _is_int(entry[0]) and entry[0] >= 0):
+            return Rejected("type")
+        values = _float_array(entry[1], None)
+        if isinstance(values, Rejected):
+            return values
+        out[entry[0]] = values
+    return StagePayload(GATHER, known=out)
+
+
+def decode_stage_state(payload: bytes, key_id: int) -> StageState | Rejected:
+    """Validate and decode a stage message received on ``agent/<key_id>/state``."""
+    msg = _envelope(payload, key_id, MAX_STAGE_BYTES, {"id", "inc", "k", "stamp", "stage", "cur", "prev"},
+                    max_array=MAX_STAGE_ENTRIES, max_bin=MAX_STAGE_BYTES)
+    if isinstance(msg, Rejected):
+        return msg
+    if not (_is_int(msg["inc"]) and _is_int(msg["k"]) and msg["k"] >= 0 and _is_int(msg["stage"]) and msg["stage"] >= 0):
+        return Rejected("type")
+    if not isinstance(msg["stamp"], (float, int)) or isinstance(msg["stamp"], bool):
+        return Rejected("type")
+    if not math.isfinite(msg["stamp"]):
+        return Rejected("nonfinite")
+    current = _stage_payload(msg["cur"])
+    if isinstance(current, Rejected):
+        return current
+    previous = None if msg["prev"] is None else _stage_payload(msg["prev"])
+    if isinstance(previous, Rejected):
+        return previous
+    return StageState(id=msg["id"], inc=msg["inc"], k=msg["k"], stamp=float(msg["stamp"]), stage=msg["stage"],
+                      current=current, previous=previous)

@@ -42,3 +42,22 @@ def test_one_pose_per_agent_team_has_the_centralized_accuracy_not_the_consensus_
     # at the maximum-likelihood solution the edge-wise error is of the order of the noise;
     # the consensus equilibrium of such a team is off by tens of degrees (README)
     assert err["relative_rotation_deg"]["rms"] < 2.0 * noise
+
+
+def test_two_level_method_reaches_the_centralized_cost_over_real_processes(tmp_path):
+    """The lock-step two-level method (--gn-method two-level, as fast as messages come) on the same
+    4-robot split; a one-pose-per-agent team, whose agent 0 holds only the anchor (no unknowns)."""
+    scenario = generators.grid(6, 4, seed=2, noise_t=0.05, noise_r_deg=2.0)
+    scenario.owner = (np.arange(scenario.n) * 4 // scenario.n).astype(np.int64)
+    path = tmp_path / "grid4.json"
+    save_scenario(scenario, path)
+    proc, report = spawn_team(path, tmp_path, "--estimator", "gauss-newton", "--gn-method", "two-level",
+                              "--rate", "0", timeout=60.0, gone_within=8.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert -1e-9 < report["relative_gap"] < 1e-6
+    ring = tmp_path / "ring5.json"
+    save_scenario(generators.paper_ring(5, seed=1), ring)
+    proc, report = spawn_team(ring, tmp_path, "--estimator", "gauss-newton", "--gn-method", "two-level",
+                              "--rate", "0", timeout=60.0, gone_within=8.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert -1e-9 < report["relative_gap"] < 1e-6

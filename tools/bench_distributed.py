@@ -19,6 +19,8 @@ from pathlib import Path
 from node.errors import SwarmposeError
 from node.scenario import save_scenario
 from tools import generators
+from node.agent_cli import DEFAULT_RATE_HZ
+from node.estimators import GN_METHODS
 from tools.bench_measures import bytes_received
 from tools.cmd_spawn import spawn, spawn_options
 
@@ -33,7 +35,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--agents", default="4,8,16", help="comma-separated splits")
     p.add_argument("--tol", type=float, default=1e-6)
     p.add_argument("--timeout", type=float, default=120.0, metavar="S", help="time budget per run")
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ")
+    p.add_argument("--gn-method", choices=GN_METHODS, default="two-level",
+                   help="the gauss-newton method of the dataset runs and teams (block: barrier-free updates)")
+    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+                   help="agent update rate (default: 100 for block, 0 = as fast as messages come for two-level)")
     p.add_argument("--skip-datasets", action="store_true", help="only the small teams")
     p.add_argument("--json", default=None, metavar="PATH")
     p.set_defaults(func=run)
@@ -41,15 +46,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _run(path: Path, workdir: Path, estimator: str, args: argparse.Namespace) -> dict:
     ns = f"bd{len(list(workdir.glob('logs-*')))}"
-    spawn_args = spawn_options(namespace=ns, logs=str(workdir / f"logs-{ns}"), estimator=estimator, rate=args.rate,
-                               tol=args.tol, timeout=args.timeout)
+    method = args.gn_method if estimator == "gauss-newton" else "block"
+    rate = args.rate if args.rate is not None else (0.0 if method == "two-level" else DEFAULT_RATE_HZ)
+    spawn_args = spawn_options(namespace=ns, logs=str(workdir / f"logs-{ns}"), estimator=estimator, rate=rate,
+                               gn_method=method, tol=args.tol, timeout=args.timeout)
     try:
         code, report = spawn(str(path), spawn_args, dashboard=False, json_path=None)
     except SwarmposeError as exc:  # an agent failed: record it, go on with the other cases
         return {"estimator": estimator, "converged": False, "error": str(exc)}
     start = report.get("first_all_alive_s") or 0.0
     return {
-        "estimator": estimator, "agents": report["agents"], "converged": report["converged"], "exit_code": code,
+        "estimator": estimator, "gn_method": method if estimator == "gauss-newton" else None, "rate_hz": rate,
+        "agents": report["agents"], "converged": report["converged"], "exit_code": code,
         "relative_gap": report.get("relative_gap"), "distance": report["distance_to_equilibrium"],
         "cost": report.get("cost"), "cost_centralized": report.get("cost_centralized"),
         "seconds_after_all_alive": (report["verdict_s"] - start) if report.get("verdict_s") else None,

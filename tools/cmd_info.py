@@ -7,8 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from node.consistency import minimal_violation
 from node.graph import components, degree_stats, laplacian, laplacian_extremes
 from node.scenario import load_scenario

@@ -16,13 +16,14 @@ import numpy as np
 
 from node.consensus import MODES, TRANSLATION_LAWS
 from node.consistency import CONSISTENCY_OPTIONS
+from node.estimators import GN_METHODS
 from node.graph import PoseGraph
 from node.scenario import load_scenario
 from tools.simulator import (
     SCHEDULES, AsyncOptions, Problem, Run, build_problem, consistency_report, drift_report, error_to_truth, run_async,
     run_sync,
 )
-from tools.simulate_gn_report import gauss_newton_report
+from tools.simulate_gn_report import gauss_newton_report, two_level_report
 from tools.simulator_gn import SCHEDULES as GN_SCHEDULES
 
 EXIT_CONVERGED, EXIT_INCONSISTENT, EXIT_NOT_CONVERGED = 0, 2, 3
@@ -51,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--gn-schedule", choices=GN_SCHEDULES, default="gauss-seidel",
                    help="order of the block updates (asynchronous: random order, stale values)")
     g.add_argument("--gn-init", choices=["chordal", "given"], default="chordal")
+    g.add_argument("--gn-method", choices=GN_METHODS, default="block",
+                   help="block updates (--gn-schedule applies) or two-level: lock-step PS with two-level CG "
+                        "(--drop applies)")
     g.add_argument("--gap", type=float, default=1e-6, help="converged when the relative cost gap is below GAP")
     a = p.add_argument_group("asynchronous schedule")
     a.add_argument("--rate-spread", type=float, default=0.2, metavar="S", help="agent rates uniform in [1-S, 1+S]")
@@ -127,7 +131,20 @@ def _async_options(args: argparse.Namespace) -> AsyncOptions:
                         seed=args.seed)
 
 
+def _run_two_level(args: argparse.Namespace, scenario) -> int:
+    doc = two_level_report(scenario, init=args.gn_init, gap=args.gap, drop=args.drop, seed=args.seed)
+    if args.json:
+        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"gauss-newton (two-level): {'converged' if doc['converged'] else 'not converged'} after "
+          f"{doc['gauss_newton_steps']} Gauss–Newton steps, {doc['cg_iterations']} CG iterations, {doc['hops']} hops, "
+          f"cost {doc['cost']:.10g} vs centralized {doc['cost_centralized']:.10g} "
+          f"(relative gap {doc['relative_gap']:.2e})")
+    return EXIT_CONVERGED if doc["converged"] else EXIT_NOT_CONVERGED
+
+
 def _run_gauss_newton(args: argparse.Namespace, scenario) -> int:
+    if args.gn_method == "two-level":
+        return _run_two_level(args, scenario)
     doc = gauss_newton_report(scenario, schedule=args.gn_schedule, init=args.gn_init, max_rounds=args.steps,
                               gap=args.gap, async_options=_async_options(args))
     if args.json:

@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from node.agent_cli import add_estimator_options, add_fault_options, fault_arguments
+from node.agent_cli import add_estimator_options, add_fault_options, fault_arguments, update_rate
 from node.errors import SwarmposeError
 from node.scenario import load_scenario, save_scenario
 from tools import generators
@@ -113,8 +113,9 @@ def spawn(scenario_path: str, args: argparse.Namespace, dashboard: bool, json_pa
             router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(args.lease_ms)])
             group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", args.namespace,
-                  "--estimator", args.estimator, "--gn-init", args.gn_init, "--mode", args.mode, "--translation-law", args.translation_law,
-                  "--consistency", args.consistency, "--rate", str(args.rate), "--lease-ms", str(args.lease_ms)]
+                  "--estimator", args.estimator, "--gn-init", args.gn_init, "--gn-method", args.gn_method,
+                  "--mode", args.mode, "--translation-law", args.translation_law,
+                  "--consistency", args.consistency, "--rate", str(update_rate(args)), "--lease-ms", str(args.lease_ms)]
         if args.step_size is not None:
             common += ["--step-size", str(args.step_size)]
         common += fault_arguments(args)

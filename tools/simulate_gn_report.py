@@ -22,6 +22,7 @@ from node.pgo.pipeline import solve
 from node.scenario import Scenario
 from tools.simulator import AsyncOptions, build_problem, error_to_truth
 from tools.simulator_gn import GAP_TOLERANCE, MAX_ROUNDS, build_team, simulate
+from tools.simulator_two_level import simulate_two_level
 
 # ω per schedule (node.gn_agent): block SOR where every update sees current values, 1 where
 # values may be stale, ½ for synchronous updates.
@@ -81,6 +82,47 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
         "bytes_per_agent": {"mean": float(run.bytes_sent.mean()), "max": int(run.bytes_sent.max())},
         "messages": run.messages,
         "cost_increases": run.increases,
+        "seconds": run.seconds,
+        "seconds_centralized": central_s,
+        "estimates": [{"id": k, "t": run.t[k].tolist(), "x": x[k].tolist()} for k in range(scenario.n)],
+        "error_to_truth": _errors(scenario, run.t, run.R),
+        "error_to_truth_centralized": _errors(scenario, central.t, central.R),
+    }
+
+
+def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP_TOLERANCE, drop: float = 0.0,
+                     seed: int = 0) -> dict[str, Any]:
+    """Simulate the ``two-level`` method (:func:`tools.simulator_two_level.simulate_two_level`) to
+    the end of its program, with ``drop`` of the messages lost.  Keys: ``estimator, method,
+    converged (finished with a relative gap ≤ gap), hops, cg_iterations, solves [rotations,
+    positions, each Gauss–Newton step], gauss_newton_steps, cost, cost_centralized,
+    relative_gap, history {steps, cost}, bytes_per_agent {mean, max}, messages, cost_increases,
+    seconds, seconds_centralized, estimates, error_to_truth, error_to_truth_centralized``."""
+    team = build_team(scenario)
+    mark = time.perf_counter()
+    central = solve(team.graph, "rs+ps")
+    central_s = time.perf_counter() - mark
+    f_star = central.sesync.total
+    run = simulate_two_level(team, init, drop=drop, seed=seed)
+    relative_gap = (run.cost - f_star) / f_star if f_star > 0 else math.nan
+    x = rotation_log(run.R)
+    return {
+        "estimator": "gauss-newton",
+        "method": "two-level",
+        "init": init,
+        "drop": drop,
+        "converged": bool(run.finished and relative_gap <= gap),
+        "hops": run.hops,
+        "cg_iterations": run.cg_iterations,
+        "solves": run.solves,
+        "gauss_newton_steps": run.outer,
+        "cost": run.cost,
+        "cost_centralized": f_star,
+        "relative_gap": relative_gap,
+        "history": {"steps": list(range(len(run.costs))), "cost": run.costs},
+        "bytes_per_agent": {"mean": float(run.bytes_sent.mean()), "max": int(run.bytes_sent.max())},
+        "messages": run.messages,
+        "cost_increases": int(sum(b > a for a, b in zip(run.costs, run.costs[1:]))),
         "seconds": run.seconds,
         "seconds_centralized": central_s,
         "estimates": [{"id": k, "t": run.t[k].tolist(), "x": x[k].tolist()} for k in range(scenario.n)],

@@ -1,0 +1,231 @@
+"""The two-level method of the gauss-newton estimator: two-level CG over lock-step stages solves
+the team's linear systems like a direct solver, the team reaches the centralized RS+PS cost
+(parking-garage included, where the block method stalls), the stage protocol survives lost and
+hostile messages, and its messages round-trip through the wire format."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from node.bsp import DONE, EXCHANGE, GATHER, Exchange, StageMessage, StagePayload, StageRunner
+from node.pgo.cost import ISOTROPIC
+from node.pgo.linearise import BlockSystem, linearise
+from node.pgo.noise import chain
+from node.pgo.pipeline import solve
+from node.two_level import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
+from node.wire import REASONS, Rejected, StageState, decode_stage_state, encode_stage_state
+from tests.test_pgo_cost import random_graph
+from tools.g2o import read_g2o
+from tools.simulator_gn import team_from_graph
+from tools.simulator_two_level import run_stages, simulate_two_level
+
+GAP = 1e-6
+
+
+def _trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
+    graph, _, _ = random_graph(np.random.default_rng(seed), n=n, loops=50, rot_std=0.05, trans_std=0.1)
+    t0, R0 = chain(graph)  # odometry guess
+    owner = (np.arange(n) * agents // n).astype(np.int64)
+    return team_from_graph(graph, owner, t0, R0), solve(graph, "rs+ps").sesync.total
+
+
+def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
+    """The Gauss–Newton system of the whole graph (pose 0 held) at a perturbed point, solved by the
+    agents' coarse space + PCG from their rows only, equals scipy's sparse direct solve."""
+    team, _ = _trajectory_team(seed=5, n=60, agents=3)
+    g = team.graph
+    t_all, R_all = np.zeros((g.n, 3)), np.zeros((g.n, 3, 3))
+    for local in team.locals:
+        t_all[local.poses], R_all[local.poses] = local.initial_t, local.initial_R
+    lin = linearise(g, t_all, R_all, ISOTROPIC)
+    free = np.ones(g.n, dtype=bool)
+    free[0] = False
+    H, grad = BlockSystem(g.n, g.i, g.j, free, 6).assemble(lin)
+    expected = spla.spsolve(sp.csc_matrix(H), -grad).reshape(-1, 6)
+
+    ids = [local.agent for local in team.locals]
+
+    def program(local):
+        layout = Layout(local, ~local.anchored, 6)
+        ext_t = np.concatenate([t_all[local.poses], t_all[local.foreign]])
+        ext_R = np.concatenate([R_all[local.poses], R_all[local.foreign]])
+        local_lin = linearise(local.graph, ext_t, ext_R, ISOTROPIC)
+        builder = SystemBuilder(layout)
+        system = builder.system(local_lin.jacobian, local_lin.weight)
+        rhs = -builder.gradient(local_lin.jacobian, local_lin.weight, local_lin.residual)
+        block = BlockSolver()
+        block.factorise(system.own)
+        coarse = yield from coarse_space(layout, system, ids, per_agent=4)
+        x, _ = yield from pcg(layout, system, block, coarse, rhs, relative=1e-20)
+        return x
+
+    runners = [StageRunner(local, ids, Layout(local, ~local.anchored, 6).separator_ids, program(local))
+               for local in team.locals]
+    run_stages(runners)
+    got = np.zeros((g.n, 6))
+    for local, runner in zip(team.locals, runners):
+        got[local.poses[~local.anchored]] = runner.result.reshape(-1, 6)
+    assert np.allclose(got[1:], expected, rtol=0, atol=1e-8 * np.abs(expected).max())
+
+
+def test_a_four_agent_split_reaches_the_centralized_cost_and_the_cost_never_rises() -> None:
+    team, f_star = _trajectory_team()
+    run = simulate_two_level(team)
+    assert run.finished
+    assert abs(run.cost - f_star) <= GAP * f_star
+    assert len(run.costs) >= 2 and all(b <= a for a, b in zip(run.costs, run.costs[1:]))  # PS's acceptance rule
+
+
+def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
+    """The stages are lock-step: 30 % of the messages lost changes when, never what, is computed."""
+    team, _ = _trajectory_team(seed=12, n=48, agents=3)
+    clean = simulate_two_level(team)
+    lossy = simulate_two_level(team, drop=0.3, seed=4)
+    assert lossy.hops > clean.hops
+    assert np.array_equal(clean.t, lossy.t) and np.array_equal(clean.R, lossy.R)
+
+
+def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(datasets_dir) -> None:
+    """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
+    from tools.generators import from_g2o
+    from tools.simulator_gn import build_team
+
+    team = build_team(from_g2o(datasets_dir / "parking-garage.g2o", agents=4))
+    f_star = solve(read_g2o(datasets_dir / "parking-garage.g2o"), "rs+ps").sesync.total
+    run = simulate_two_level(team)
+    assert run.finished and abs(run.cost - f_star) <= GAP * f_star
+
+
+def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
+    team, _ = _trajectory_team(seed=5, n=40, agents=4)
+    local = team.locals[1]
+    layout = Layout(local, ~local.anchored, 1)
+
+    def exchange_once():
+        received = yield Exchange(np.ones((layout.separator_ids.size, 2)))
+        return received
+
+    runner = StageRunner(local, [loc.agent for loc in team.locals], layout.separator_ids, exchange_once())
+    runner.receive(StageMessage(local.neighbours[0], 0, StagePayload(GATHER, known={0: np.ones(1)}), None))
+    runner.receive(StageMessage(999, 0, StagePayload(DONE), None))  # not a neighbour
+    assert not runner.advance() and runner.stage == 0 and runner.ignored == 2
+    for b in local.neighbours:  # the real answers complete the stage
+        other = team.locals[b]
+        ids = Layout(other, ~other.anchored, 1).separator_ids
+        runner.receive(StageMessage(b, 0, StagePayload(EXCHANGE, ids=ids, rows=np.full((ids.size, 2), float(b))), None))
+    assert runner.advance() and runner.done
+    for b, (slots, rows) in runner.result.items():
+        assert np.all(rows == b) and slots.size == local.receives[b].size
+
+
+_payload = st.one_of(
+    st.builds(lambda ids, w, seed: StagePayload(EXCHANGE, ids=np.array(sorted(set(ids)), dtype=np.int64),
+                                                rows=np.random.default_rng(seed).normal(size=(len(set(ids)), w))),
+              st.lists(st.integers(0, 10**6), max_size=20), st.integers(0, 12), st.integers(0, 1000)),
+    st.builds(lambda known: StagePayload(GATHER, known={a: np.array(v) for a, v in known.items()}),
+              st.dictionaries(st.integers(0, 200), st.lists(st.floats(allow_nan=False, allow_infinity=False,
+                                                                       width=64), max_size=8), max_size=10)),
+    st.just(StagePayload(DONE)),
+)
+
+
+@settings(max_examples=80, deadline=None)
+@given(_payload, st.one_of(st.none(), _payload), st.integers(0, 10**6), st.integers(0, 2**31 - 1))
+def test_stage_messages_round_trip(current, previous, stage, inc) -> None:
+    msg = decode_stage_state(encode_stage_state(7, inc, 3, 12.5, stage, current, previous), 7)
+    assert not isinstance(msg, Rejected) and (msg.stage, msg.inc, msg.k) == (stage, inc, 3)
+    for sent, got in ((current, msg.current), (previous, msg.previous)):
+        if sent is None:
+            assert got is None
+            continue
+        assert got.kind == sent.kind
+        if sent.kind == EXCHANGE:
+            assert np.array_equal(got.ids, sent.ids) and np.array_equal(got.rows, sent.rows)
+        if sent.kind == GATHER:
+            assert got.known.keys() == sent.known.keys()
+            assert all(np.array_equal(got.known[a], sent.known[a]) for a in sent.known)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.binary(max_size=400))
+def test_hostile_stage_payloads_are_rejected_not_raised(payload: bytes) -> None:
+    assert isinstance(decode_stage_state(payload, 1), (Rejected, StageState))
+
+
+def test_malformed_stage_messages_name_their_fault() -> None:
+    good = StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.ones((2, 3)))
+    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, 1, good, None), 3) == Rejected("id_mismatch")
+    bad_rows = StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.full((2, 3), np.nan))
+    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, 1, bad_rows, None), 2) == Rejected("nonfinite")
+    import msgpack
+    short = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
+                           "cur": {"kind": "exchange", "ids": [1, 2], "width": 3, "rows": np.ones(5).tobytes()},
+                           "prev": None})
+    assert decode_stage_state(short, 2) == Rejected("shape")
+    as_list = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
+                             "cur": {"kind": "exchange", "ids": [1, 2], "width": 3, "rows": [1.0] * 6}, "prev": None})
+    assert decode_stage_state(as_list, 2) == Rejected("type")
+    odd = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": -1,
+                         "cur": {"kind": "done"}, "prev": None})
+    assert decode_stage_state(odd, 2) == Rejected("type")
+
+
+def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch) -> None:
+    """Large blocks get their modes from shift-invert Lanczos; they are the dense solver's lowest
+    modes of (N_A, H_AA) — the six rigid motions (a multiple eigenvalue) included: same Rayleigh
+    quotients, H_AA-orthonormal."""
+    import node.two_level as two_level
+
+    team, _ = _trajectory_team(seed=3, n=120, agents=2)
+    local = team.locals[1]
+    layout = Layout(local, ~local.anchored, 6)
+    t_all = np.concatenate([local.initial_t, np.zeros((local.q, 3))])
+    R_all = np.concatenate([local.initial_R, np.broadcast_to(np.eye(3), (local.q, 3, 3))])
+    lin = linearise(local.graph, t_all, R_all, ISOTROPIC)
+    system = SystemBuilder(layout).system(lin.jacobian, lin.weight)
+    dense = two_level.coarse_modes(system, 12)
+    monkeypatch.setattr(two_level, "DENSE_MODES_LIMIT", 0)
+    sparse = two_level.coarse_modes(system, 12)
+    D, N = system.own.toarray(), system.internal.toarray()
+    for Z in (dense, sparse):
+        assert np.allclose(Z.T @ D @ Z, np.eye(12), atol=1e-8)
+    quotients = [np.sort(np.diag(Z.T @ N @ Z)) for Z in (dense, sparse)]
+    assert np.allclose(quotients[0], quotients[1], atol=1e-7)
+
+
+def test_mutated_stage_messages_are_rejected_with_a_reason_or_decode_sane() -> None:
+    """20 000 truncations, bit flips and insertions of valid stage messages: the decoder never
+    raises; every rejection has a known reason; whatever it accepts is finite and well shaped."""
+    rng = np.random.default_rng(0)
+    exchange = StagePayload(EXCHANGE, ids=np.array([2, 5, 9]), rows=rng.normal(size=(3, 6)))
+    gather = StagePayload(GATHER, known={0: rng.normal(size=4), 3: rng.normal(size=4)})
+    valid = [encode_stage_state(3, 11, k, 1.7e9, k, cur, prev)
+             for k, (cur, prev) in enumerate([(exchange, None), (gather, exchange), (StagePayload(DONE), gather)])]
+    reasons, accepted = set(), 0
+    for _ in range(20000):
+        b = bytearray(valid[rng.integers(len(valid))])
+        kind = rng.integers(3)
+        if kind == 0:
+            b = b[: int(rng.integers(len(b)))]
+        elif kind == 1:
+            for _ in range(int(rng.integers(1, 4))):
+                b[int(rng.integers(len(b)))] ^= 1 << int(rng.integers(8))
+        else:
+            pos = int(rng.integers(len(b)))
+            b[pos:pos] = rng.bytes(int(rng.integers(1, 12)))
+        msg = decode_stage_state(bytes(b), 3)
+        if isinstance(msg, Rejected):
+            assert msg.reason in REASONS
+            reasons.add(msg.reason)
+            continue
+        accepted += 1
+        for payload in (msg.current, msg.previous):
+            if payload is not None and payload.kind == EXCHANGE:
+                assert payload.rows.shape[0] == payload.ids.size and np.all(np.isfinite(payload.rows))
+            if payload is not None and payload.kind == GATHER:
+                assert all(np.all(np.isfinite(v)) for v in payload.known.values())
+    assert {"msgpack", "type", "shape"} <= reasons and accepted > 0
