@@ -41,6 +41,9 @@ from node.telemetry import Telemetry
 HANDSHAKE_RETRY_S = 0.25
 # An agent with no news republishes its state this often (late joiners, observers).
 HEARTBEAT_S = 0.2
+# A lock-step estimator's messages are delivered reliably (the publisher blocks, it never drops),
+# so its heartbeat only covers neighbours that subscribed late; its messages can be megabytes.
+LOCKSTEP_HEARTBEAT_S = 1.0
 # With --rate 0, an agent with no news sleeps until a state arrives, but looks again after
 # NEWS_WAIT_S (stop requests, heartbeat) — or IDLE_WAIT_S while injected delays hold states back.
 IDLE_WAIT_S = 0.0005
@@ -239,10 +242,12 @@ class Agent:
 
         Re-applying the same neighbour values would only replay the last step's information
         (and burn CPU that a 2-core team needs for delivering messages), so a tick without
-        news is skipped; the state is then republished at ``HEARTBEAT_S`` for late joiners.
+        news is skipped; the state is then republished at ``HEARTBEAT_S`` (``LOCKSTEP_HEARTBEAT_S``)
+        for late joiners.
         """
         opts = self.options
         period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
+        heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
         neighbours = set(self.neighbours)
         next_tick = last_publish = time.monotonic()
         window_start, window_count = next_tick, 0
@@ -279,7 +284,7 @@ class Agent:
                                   opts.faults.injected_drops, len(self.table.heard_within(opts.stale_after_s)),
                                   len(self.table.stale(opts.stale_after_s)), self.estimator.residual())
             now = time.monotonic()
-            if now - last_publish >= HEARTBEAT_S:
+            if now - last_publish >= heartbeat:
                 publish()
                 last_publish = now
             if now - window_start >= 1.0:

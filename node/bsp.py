@@ -23,7 +23,7 @@ still carries its last payload, for the neighbours still completing it.
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,26 +36,32 @@ KINDS = (EXCHANGE, GATHER, DONE)
 
 @dataclass(frozen=True)
 class Exchange:
-    """Stage request: this agent's separator rows ``(s, width)`` (``Layout.separator_ids`` order)."""
+    """Stage request: this agent's separator rows ``(s, width)`` (``Layout.separator_ids`` order).
+    ``same_width``: the neighbours' rows must have this width too (else any width is taken)."""
 
     rows: np.ndarray
+    same_width: bool = True
 
 
 @dataclass(frozen=True)
 class Gather:
-    """Stage request: this agent's contribution ``(c,)`` to an all-gather."""
+    """Stage request: this agent's contribution ``(c,)`` to an all-gather.  ``size(agent)``, when
+    given, is the length every agent's contribution must have; others are not taken."""
 
     values: np.ndarray
+    size: Callable[[int], int] | None = None
 
 
 @dataclass(frozen=True)
 class StagePayload:
-    """What a message says about one stage: ``ids``/``rows`` (exchange), ``known`` (gather)."""
+    """What a message says about one stage: ``ids``/``rows`` (exchange); ``known``, the
+    contributions sent, and ``have``, every agent whose contribution the sender holds (gather)."""
 
     kind: str
     ids: np.ndarray | None = None
     rows: np.ndarray | None = None
     known: dict[int, np.ndarray] | None = None
+    have: tuple[int, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -87,6 +93,7 @@ class StageRunner:
         self.stage = 0
         self.ignored = 0
         self.result: object = None
+        self.failure: str | None = None
         self._request: Exchange | Gather | None = None
         self._known: dict[int, np.ndarray] = {}
         self._start(lambda: next(self._program))
@@ -100,6 +107,10 @@ class StageRunner:
             self._request = resume()
         except StopIteration as stop:
             self._request, self.result = None, stop.value
+        except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # numbers that passed every check still broke the maths (e.g. contributions that do not
+            # fit together): stop here, keep the estimate, say why — never take the agent down
+            self._request, self.failure = None, f"stage {self.stage}: {type(exc).__name__}: {exc}"
         self._known = {self.local.agent: np.asarray(self._request.values, dtype=np.float64)} \
             if isinstance(self._request, Gather) else {}
 
@@ -129,7 +140,8 @@ class StageRunner:
             payload = self._payload(b)
             if payload is None:
                 return None
-            if payload.rows.shape[0] != payload.ids.size:
+            width_ok = not self._request.same_width or payload.rows.shape[1] == self._request.rows.shape[1]
+            if payload.rows.shape[0] != payload.ids.size or not width_ok:
                 self.ignored += 1
                 return None
             slots = self.local.foreign_slots(payload.ids)
@@ -149,7 +161,8 @@ class StageRunner:
             for origin, values in payload.known.items():
                 if origin in self._known:
                     continue
-                if origin not in self.team:
+                size = self._request.size
+                if origin not in self.team or (size is not None and values.size != size(origin)):
                     self.ignored += 1
                     continue
                 self._known[origin] = values
@@ -174,10 +187,29 @@ class StageRunner:
             return StagePayload(DONE)
         if isinstance(self._request, Exchange):
             return StagePayload(EXCHANGE, ids=self.separator_ids, rows=np.asarray(self._request.rows, dtype=np.float64))
-        return StagePayload(GATHER, known=dict(self._known))
+        return StagePayload(GATHER, known=dict(self._known), have=tuple(sorted(self._known)))
+
+    def _trimmed(self, payload: StagePayload, stage: int) -> StagePayload:
+        """A gather payload cut to the contributions some neighbour still lacks: one that has not
+        been heard at ``stage`` lacks all, one heard there lacks what its ``have`` does not list,
+        one heard past it lacks none.  (Re-sent at every heartbeat, the full set of a large gather
+        — E's block rows — swamped the router on garage in 16 agents.)"""
+        if payload.kind != GATHER:
+            return payload
+        missing: set[int] = set()
+        for b in self.local.neighbours:
+            msg = self._inbox.get(b)
+            if msg is None or msg.stage < stage:
+                return payload
+            if msg.stage == stage:
+                has = msg.current.have if msg.current.kind == GATHER and msg.current.have is not None else ()
+                missing |= payload.known.keys() - set(has)
+        return StagePayload(GATHER, known={a: v for a, v in payload.known.items() if a in missing}, have=payload.have)
 
     def message(self) -> StageMessage:
-        """The message to send now (to every neighbour agent); it repeats the previous stage's
-        payload only while some neighbour has not been heard past that stage."""
+        """The message to send now (to every neighbour agent): this stage's payload and, while
+        some neighbour has not been heard past it, the previous stage's — gathers cut to what the
+        neighbours still lack."""
         lagging = any(b not in self._inbox or self._inbox[b].stage < self.stage for b in self.local.neighbours)
-        return StageMessage(self.local.agent, self.stage, self._own_payload(), self._previous if lagging else None)
+        previous = self._trimmed(self._previous, self.stage - 1) if lagging and self._previous is not None else None
+        return StageMessage(self.local.agent, self.stage, self._trimmed(self._own_payload(), self.stage), previous)

@@ -7,6 +7,7 @@ then every iteration takes one Euler step of (1) with inputs (3b) and (21) (or (
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Mapping
 
 import numpy as np
@@ -217,6 +218,7 @@ class TwoLevelEstimator:
         self.handshake = False
         self.lockstep = True
         self.method = TwoLevelAgent(local, team, init)
+        self._reported = False
         self._meas = _pose_measurements(local)
 
     def decode_state(self, payload: bytes, key_id: int) -> StageState | Rejected:
@@ -231,8 +233,9 @@ class TwoLevelEstimator:
 
     def estimate_payload(self) -> bytes:
         t, R = self.method.estimate()
-        return encode_pose_state(self.agent, 0, self.method.runner.stage, 0.0, self.method.phase, self.method.done,
-                                 self.local.poses, t, R)
+        runner = self.method.runner
+        return encode_pose_state(self.agent, 0, runner.stage, 0.0, self.method.phase,
+                                 runner.done and runner.failure is None, self.local.poses, t, R)
 
     def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
         """Nothing to exchange: the local graph came with the agent's own data."""
@@ -244,7 +247,13 @@ class TwoLevelEstimator:
         """Whether a stage was completed or the gather in progress learnt a contribution."""
         for msg in latest.values():
             self.method.receive(StageMessage(msg.id, msg.stage, msg.current, msg.previous))
-        return self.method.advance()
+        progressed = self.method.advance()
+        failure = self.method.runner.failure
+        if failure is not None and not self._reported:
+            self._reported = True
+            print(f"agent {self.agent}: two-level stages stopped ({failure}); keeping the last estimate",
+                  file=sys.stderr, flush=True)
+        return progressed
 
     def residual(self) -> float:
         """The team's cost at the last accepted Gauss–Newton step (NaN before)."""

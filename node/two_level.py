@@ -12,10 +12,11 @@ the additive two-level Schwarz preconditioner with a GenEO-like coarse space: ea
 measurements; H_AA its block of H), the error modes its block solve cannot see because they are
 soft inside the block.  Measured on garage in 4 and 16 blocks from an error dominated by the
 lowest modes: CG with D⁻¹ alone leaves 76–85 % of the energy after 5000 iterations; with 240–320
-coarse unknowns it is below 1e-6 after 200–280.
+coarse unknowns it is below 1e-6 after 133–282 (:func:`coarse_modes`: how many modes).
 
 What each agent holds: its rows of H (``LocalSystem``: own × own, own × foreign, and N_A), its
-``Z_A``, and E — a dense ``(Σ m_A)²`` matrix, the coarse problem, not the measurements.
+``Z_A``, and E — a dense ``(Σ m_A)²`` matrix (320–1280 unknowns), the coarse problem, not the
+measurements.
 The iteration is written as a generator that yields its communication (:mod:`node.bsp`):
 ``Exchange`` (separator rows of a vector to the neighbours) and ``Gather`` (a few numbers from
 every agent, relayed neighbour to neighbour).  Every decision (stop, accept) is taken from
@@ -44,8 +45,11 @@ from node.pgo.linearise import BlockSystem
 CG_RELATIVE = 1e-8
 CG_WINDOW = 5
 CG_MAX_ITERATIONS = 2000
-# Coarse unknowns the team aims at in all (measured: 240–320 suffice on garage, module docstring).
-COARSE_TOTAL = 320
+# Coarse modes: each agent keeps its modes with λ < MODE_THRESHOLD, computing first
+# ⌈COARSE_FIRST / K⌉ of them and at most ⌈COARSE_MOST / K⌉ (K agents).
+MODE_THRESHOLD = 1e-2
+COARSE_FIRST = 320
+COARSE_MOST = 1280
 # Blocks up to this many unknowns get their coarse modes from a dense generalized eigensolver.
 DENSE_MODES_LIMIT = 3000
 # Shift of the sparse eigensolver (eigenvalues of (N_A, H_AA) lie in [0, 1]).
@@ -132,21 +136,43 @@ class SystemBuilder:
         return g[: self._n_own]
 
 
-def coarse_modes(system: LocalSystem, m: int) -> np.ndarray:
-    """``Z_A``: the m lowest eigenvectors of ``N_A v = λ H_AA v`` (``(size, m)``, H_AA-orthonormal).
+def coarse_modes(system: LocalSystem, first: int, most: int, threshold: float = MODE_THRESHOLD) -> np.ndarray:
+    """``Z_A``: the lowest eigenvectors of ``N_A v = λ H_AA v``, H_AA-orthonormal, ``(size, m_A)``:
+    the ``first`` lowest, and beyond them every one with λ < ``threshold`` (GenEO's selection: the
+    two-level condition number grows like 1/threshold), up to ``most``.
+
+    0 ≼ N_A ≼ H_AA, so λ ∈ [0, 1] whatever the units.  At the optimum in 16 blocks 52–60 modes an
+    agent are below 1e-2 on parking-garage, 12–18 on torus3D, 5–10 on sphere2500: the threshold
+    only grows garage's coarse space (2.1–3.0× fewer hops there); keeping only the modes below it would
+    cost the others hops (sphere2500/16: 2509 → 4729)."""
+    n = system.own.shape[0]
+    m = min(first, most, n)
+    while True:
+        values, vectors = _lowest_modes(system, m)
+        if m == min(most, n) or values.size == 0 or values[-1] >= threshold:
+            keep = max(min(first, n), int(np.count_nonzero(values < threshold)))
+            return vectors[:, :keep]
+        m = min(2 * m, most, n)
+
+
+def _lowest_modes(system: LocalSystem, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The m lowest eigenpairs of ``(N_A, H_AA)``, ascending.
 
     Dense (LAPACK) up to :data:`DENSE_MODES_LIMIT` unknowns.  Beyond, shift-invert Lanczos
-    (ARPACK) about σ = −10⁻³: 0 ≼ N_A ≼ H_AA, so λ ∈ [0, 1] whatever the units, and
-    ``N_A − σH_AA`` is positive definite although N_A is singular.  (Plain Lanczos for the
-    largest μ = 1 − λ of ``(H_AA − N_A, H_AA)`` missed two of the six rigid-motion modes, an
-    eigenvalue of multiplicity six, in one run of three; shift-invert found all of them.)"""
+    (ARPACK) about σ = −10⁻³: ``N_A − σH_AA`` is positive definite although N_A is singular.
+    (Plain Lanczos for the largest μ = 1 − λ of ``(H_AA − N_A, H_AA)`` missed two of the six
+    rigid-motion modes, an eigenvalue of multiplicity six, in one run of three; shift-invert
+    found all of them.)"""
     n = system.own.shape[0]
-    m = min(m, n)
     if m == 0:
-        return np.zeros((n, 0))
+        return np.zeros(0), np.zeros((n, 0))
     if n <= DENSE_MODES_LIMIT or m >= n - 1:
-        _, V = sla.eigh(system.internal.toarray(), system.own.toarray(), subset_by_index=[0, m - 1])
-        return V
+        return sla.eigh(system.internal.toarray(), system.own.toarray(), subset_by_index=[0, m - 1])
+    start = np.random.default_rng(0).normal(size=n)  # fixed: every run computes the same modes
+    values, vectors = spla.eigsh(system.internal.tocsc(), k=m, M=system.own.tocsc(), sigma=SHIFT, which="LM",
+                                 v0=start)
+    order = np.argsort(values)
+    return values[order], vectors[:, order]
     start = np.random.default_rng(0).normal(size=n)  # fixed: every run computes the same modes
     _, V = spla.eigsh(system.internal.tocsc(), k=m, M=system.own.tocsc(), sigma=SHIFT, which="LM", v0=start)
     return V
@@ -154,24 +180,25 @@ def coarse_modes(system: LocalSystem, m: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Coarse:
-    """The coarse space: this agent's ``Z_A``, its column offset in the team's coarse vector, and
-    the Cholesky factor of E (every agent holds the same E)."""
+    """The coarse space: this agent's ``Z_A``, its column offset in the team's coarse vector, the
+    Cholesky factor of E (every agent holds the same E) and every agent's number of modes."""
 
     Z: np.ndarray
     offset: int
     factor: tuple[np.ndarray, bool] | None
     size: int
+    sizes: dict[int, int]  # m of every agent
 
     def solve(self, c: np.ndarray) -> np.ndarray:
         return sla.cho_solve(self.factor, c) if self.factor is not None else np.zeros_like(c)
 
 
-def coarse_space(layout: Layout, system: LocalSystem, team: list[int], per_agent: int) -> Program:
+def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: int, most: int) -> Program:
     """Build the coarse space (two communication stages): exchange the separator rows of Z,
     form this agent's block row of E, gather every agent's block row, assemble and factorise E."""
     local = layout.local
-    Z = coarse_modes(system, per_agent)
-    received = yield Exchange(layout.separator_rows(Z))
+    Z = coarse_modes(system, first, most)
+    received = yield Exchange(layout.separator_rows(Z), same_width=False)
     blocks = [Z.T @ (system.own @ Z)]
     columns = layout.block
     for b in local.neighbours:
@@ -182,6 +209,7 @@ def coarse_space(layout: Layout, system: LocalSystem, team: list[int], per_agent
     header = [float(Z.shape[1]), float(len(local.neighbours)), *map(float, local.neighbours)]
     rows_of_all = yield Gather(np.concatenate([header, *(blk.ravel() for blk in blocks)]))
     sizes = {a: int(v[0]) for a, v in zip(team, rows_of_all)}
+    _check_coarse_rows(team, rows_of_all, sizes)
     offsets = dict(zip(team, np.cumsum([0] + [sizes[a] for a in team])[:-1].tolist()))
     total = sum(sizes.values())
     E = np.zeros((total, total))
@@ -196,7 +224,21 @@ def coarse_space(layout: Layout, system: LocalSystem, team: list[int], per_agent
             at += count
     E = 0.5 * (E + E.T)
     factor = sla.cho_factor(E) if total else None
-    return Coarse(Z=Z, offset=offsets[local.agent], factor=factor, size=total)
+    return Coarse(Z=Z, offset=offsets[local.agent], factor=factor, size=total, sizes=sizes)
+
+
+def _check_coarse_rows(team: list[int], rows_of_all: list[np.ndarray], sizes: dict[int, int]) -> None:
+    """The gathered block rows of E must fit together (sizes, peers in the team, lengths)."""
+    members = set(team)
+    for a, v in zip(team, rows_of_all):
+        if v.size < 2 or v[0] != sizes[a] or sizes[a] < 0 or v[1] != int(v[1]) or v[1] < 0 or v.size < 2 + int(v[1]):
+            raise ValueError(f"agent {a}'s coarse block row has a malformed header")
+        peers = v[2: 2 + int(v[1])]
+        if not set(peers.tolist()) <= members or np.any(peers != np.round(peers)):
+            raise ValueError(f"agent {a}'s coarse block row names agents outside the team")
+        expected = 2 + peers.size + sizes[a] * (sizes[a] + sum(sizes[int(b)] for b in peers))
+        if v.size != expected:
+            raise ValueError(f"agent {a}'s coarse block row has {v.size} numbers, expected {expected}")
 
 
 class BlockSolver:
@@ -244,7 +286,7 @@ def pcg(layout: Layout, system: LocalSystem, block: BlockSolver, coarse: Coarse,
     x = np.zeros_like(rhs)
     r = rhs.copy()
     m = coarse.Z.shape[1]
-    parts = yield Gather((coarse.Z.T @ r).ravel())
+    parts = yield Gather((coarse.Z.T @ r).ravel(), size=lambda a: coarse.sizes[a] * w)
     c = np.concatenate([v.reshape(v.size // w, w) for v in parts])
 
     def preconditioned(r: np.ndarray) -> np.ndarray:
@@ -263,7 +305,7 @@ def pcg(layout: Layout, system: LocalSystem, block: BlockSolver, coarse: Coarse,
         received = yield Exchange(layout.separator_rows(z))
         Hz = system.own @ z + system.cross @ layout.foreign_vector(received, w)
         parts = yield Gather(np.concatenate([np.sum(r * z, 0), np.sum(z * Hz, 0), np.sum(z * q, 0),
-                                             (coarse.Z.T @ Hz).ravel()]))
+                                             (coarse.Z.T @ Hz).ravel()]), size=lambda a: (3 + coarse.sizes[a]) * w)
         rz, zw, zq = total(parts, 0), total(parts, w), total(parts, 2 * w)
         Cw = np.concatenate([v[3 * w:].reshape((v.size - 3 * w) // w, w) for v in parts])
         beta = np.divide(rz, rz_old, out=np.zeros(w), where=rz_old > 0)
@@ -290,8 +332,8 @@ class TeamSolver:
     :class:`SystemBuilder`, its block factor, and the coarse space, built at the first solve and
     kept (a preconditioner only has to stay fixed within a solve)."""
 
-    def __init__(self, layout: Layout, team: list[int], per_agent: int) -> None:
-        self.layout, self.team, self.per_agent = layout, team, per_agent
+    def __init__(self, layout: Layout, team: list[int], first: int, most: int) -> None:
+        self.layout, self.team, self.first, self.most = layout, team, first, most
         self.builder = SystemBuilder(layout)
         self.block = BlockSolver()
         self.coarse: Coarse | None = None
@@ -303,5 +345,5 @@ class TeamSolver:
         rhs = -self.builder.gradient(jacobian, weight, residual)
         self.block.factorise(system.own)
         if self.coarse is None:
-            self.coarse = yield from coarse_space(self.layout, system, self.team, self.per_agent)
+            self.coarse = yield from coarse_space(self.layout, system, self.team, self.first, self.most)
         return (yield from pcg(self.layout, system, self.block, self.coarse, rhs, absolute=absolute))

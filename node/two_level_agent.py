@@ -44,7 +44,7 @@ from node.pgo.cost import ISOTROPIC, sesync_cost
 from node.pgo.linearise import linearise
 from node.pgo.manifold import project, retract, rotation_dim
 from node.pgo.ps import MAX_HALVINGS
-from node.two_level import COARSE_TOTAL, Layout, TeamSolver
+from node.two_level import COARSE_FIRST, COARSE_MOST, Layout, TeamSolver
 
 MAX_OUTER = 100
 # A Gauss–Newton solve may stop once CG lowers the model by at most this fraction of f per window.
@@ -55,19 +55,22 @@ DONE = "done"
 class TwoLevelAgent:
     """Agent A of the two-level method: its poses ``t (k, d)``, ``R (k, d, d)`` and its stages.
 
-    ``team``: every agent id (the gathers wait for all of them); ``coarse_per_agent``: m, the
-    coarse modes per agent (default ⌈COARSE_TOTAL / team size⌉); ``init``: ``chordal`` or ``given``.
+    ``team``: every agent id (the gathers wait for all of them); ``coarse_first``: the coarse
+    modes an agent computes first (default ⌈COARSE_FIRST / team size⌉; it keeps those below
+    ``MODE_THRESHOLD``, computing more up to ⌈COARSE_MOST / team size⌉ while all are);
+    ``init``: ``chordal`` or ``given``.
     """
 
     def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal",
-                 coarse_per_agent: int | None = None) -> None:
+                 coarse_first: int | None = None) -> None:
         self.local = local
         self.team = sorted(team)
         d = local.dimension
         self.t = local.initial_t.copy()
         self.R = local.initial_R.copy()
         self.phase = ROTATION if init == "chordal" else GAUSS_NEWTON
-        self.per_agent = coarse_per_agent or math.ceil(COARSE_TOTAL / len(self.team))
+        self._first = coarse_first or math.ceil(COARSE_FIRST / len(self.team))
+        self._most = max(self._first, math.ceil(COARSE_MOST / len(self.team)))
         self.cost: float | None = None
         self.costs: list[float] = []  # the team's cost at the Gauss–Newton start and after each accepted step
         self.outer = 0
@@ -137,7 +140,7 @@ class TwoLevelAgent:
         jacobian = np.concatenate([-Rt, np.broadcast_to(np.eye(d), (g.m, d, d))], axis=2)
         weight = g.kappa[:, None, None] * np.eye(d)
         residual = X[g.j] - Rt @ X[g.i]
-        step = yield from self._solve(TeamSolver(layout, self.team, self.per_agent), jacobian, weight, residual)
+        step = yield from self._solve(TeamSolver(layout, self.team, self._first, self._most), jacobian, weight, residual)
         X_own = X[: local.k]
         X_own[layout.free] += step.reshape(int(layout.free.sum()), d, d)
         self.R = self.R.copy()
@@ -151,18 +154,18 @@ class TwoLevelAgent:
         jacobian = np.broadcast_to(np.array([[-1.0, 1.0]]), (g.m, 1, 2))
         weight = g.tau[:, None, None]
         residual = (t_all[g.j] - t_all[g.i] - np.einsum("kab,kb->ka", R_all[g.i], g.t))[:, None, :]
-        step = yield from self._solve(TeamSolver(layout, self.team, self.per_agent), jacobian, weight, residual)
+        step = yield from self._solve(TeamSolver(layout, self.team, self._first, self._most), jacobian, weight, residual)
         self.t = self.t.copy()
         self.t[layout.free] += step
 
     def _team_cost(self, t_all: np.ndarray, R_all: np.ndarray):
-        parts = yield Gather(np.array([sesync_cost(self._counted, t_all, R_all).total]))
+        parts = yield Gather(np.array([sesync_cost(self._counted, t_all, R_all).total]), size=lambda a: 1)
         return math.fsum(float(v[0]) for v in parts)
 
     def _gauss_newton(self):
         d = self.local.dimension
         layout = self._layouts["pose"]
-        solver = TeamSolver(layout, self.team, self.per_agent)
+        solver = TeamSolver(layout, self.team, self._first, self._most)
         t_foreign, R_foreign = yield from self._exchange_values(self.t, self.R)
         t_all, R_all = np.concatenate([self.t, t_foreign]), np.concatenate([self.R, R_foreign])
         self.cost = yield from self._team_cost(t_all, R_all)

@@ -407,12 +407,14 @@ def decode_any_measurements(payload: bytes, key_id: int) -> MeasurementSet | Pos
 # -- two-level method (node.two_level_agent): stage messages on the same ``state`` key --------
 # state:    {"v": 1, "id", "inc", "k", "stamp", "stage": int, "cur": P, "prev": P | null}
 #           P = {"kind": "exchange", "ids": [pose ids], "width": w, "rows": bin(w·len(ids) float64)}
-#             | {"kind": "gather", "known": [[agent id, bin(float64)], ...]} | {"kind": "done"}
+#             | {"kind": "gather", "known": [[agent id, bin(float64)], ...], "have": [agent ids]}
+#             | {"kind": "done"}
+#           ("known": the contributions some neighbour still lacks; "have": all the sender holds)
 #           (float arrays as little-endian float64 bytes: a Gauss–Newton exchange carries 6 floats
 #           a separator pose every CG iteration, and decoding lists of floats dominated the agents'
 #           time — 30 % of it on parking-garage in 16 agents)
 
-MAX_STAGE_BYTES = 1 << 24
+MAX_STAGE_BYTES = 1 << 26
 MAX_STAGE_ENTRIES = 1 << 20
 MAX_STAGE_WIDTH = 4096
 FLOAT64 = np.dtype("<f8")
@@ -455,7 +457,8 @@ def _pack_stage_payload(payload: StagePayload | None) -> dict | None:
         return {"kind": "exchange", "ids": [int(v) for v in payload.ids], "width": int(rows.shape[1]),
                 "rows": _float_bytes(rows)}
     if payload.kind == "gather":
-        return {"kind": "gather", "known": [[int(a), _float_bytes(v)] for a, v in payload.known.items()]}
+        return {"kind": "gather", "known": [[int(a), _float_bytes(v)] for a, v in payload.known.items()],
+                "have": [int(a) for a in (payload.have if payload.have is not None else payload.known)]}
     return {"kind": payload.kind}
 
 
@@ -482,9 +485,12 @@ def _stage_payload(value: Any) -> StagePayload | Rejected:
         if isinstance(rows, Rejected):
             return rows
         return StagePayload(EXCHANGE, ids=ids, rows=rows.reshape(ids.size, width))
-    known = value.get("known")
-    if not isinstance(known, list):
+    known, have = value.get("known"), value.get("have")
+    if not isinstance(known, list) or not isinstance(have, list):
         return Rejected("schema")
+    holders = _ids(have)
+    if isinstance(holders, Rejected):
+        return holders
     out: dict[int, np.ndarray] = {}
     for entry in known:
         if not (isinstance(entry, list) and len(entry) == 2 and _is_int(entry[0]) and entry[0] >= 0):
@@ -493,7 +499,7 @@ def _stage_payload(value: Any) -> StagePayload | Rejected:
         if isinstance(values, Rejected):
             return values
         out[entry[0]] = values
-    return StagePayload(GATHER, known=out)
+    return StagePayload(GATHER, known=out, have=tuple(int(a) for a in holders))
 
 
 def decode_stage_state(payload: bytes, key_id: int) -> StageState | Rejected:

@@ -11,7 +11,7 @@ import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node.bsp import DONE, EXCHANGE, GATHER, Exchange, StageMessage, StagePayload, StageRunner
+from node.bsp import DONE, EXCHANGE, GATHER, Exchange, Gather, StageMessage, StagePayload, StageRunner
 from node.pgo.cost import ISOTROPIC
 from node.pgo.linearise import BlockSystem, linearise
 from node.pgo.noise import chain
@@ -59,7 +59,7 @@ def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
         rhs = -builder.gradient(local_lin.jacobian, local_lin.weight, local_lin.residual)
         block = BlockSolver()
         block.factorise(system.own)
-        coarse = yield from coarse_space(layout, system, ids, per_agent=4)
+        coarse = yield from coarse_space(layout, system, ids, first=4, most=8)
         x, _ = yield from pcg(layout, system, block, coarse, rhs, relative=1e-20)
         return x
 
@@ -187,9 +187,9 @@ def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch) 
     R_all = np.concatenate([local.initial_R, np.broadcast_to(np.eye(3), (local.q, 3, 3))])
     lin = linearise(local.graph, t_all, R_all, ISOTROPIC)
     system = SystemBuilder(layout).system(lin.jacobian, lin.weight)
-    dense = two_level.coarse_modes(system, 12)
+    dense = two_level._lowest_modes(system, 12)[1]
     monkeypatch.setattr(two_level, "DENSE_MODES_LIMIT", 0)
-    sparse = two_level.coarse_modes(system, 12)
+    sparse = two_level._lowest_modes(system, 12)[1]
     D, N = system.own.toarray(), system.internal.toarray()
     for Z in (dense, sparse):
         assert np.allclose(Z.T @ D @ Z, np.eye(12), atol=1e-8)
@@ -229,3 +229,27 @@ def test_mutated_stage_messages_are_rejected_with_a_reason_or_decode_sane() -> N
             if payload is not None and payload.kind == GATHER:
                 assert all(np.all(np.isfinite(v)) for v in payload.known.values())
     assert {"msgpack", "type", "shape"} <= reasons and accepted > 0
+
+
+def test_contributions_of_the_wrong_length_are_ignored_and_a_broken_program_stops_cleanly() -> None:
+    team, _ = _trajectory_team(seed=5, n=40, agents=4)
+    local = team.locals[1]
+    ids = [loc.agent for loc in team.locals]
+    layout = Layout(local, ~local.anchored, 1)
+
+    def program():
+        parts = yield Gather(np.ones(2), size=lambda a: 2)
+        if parts[0][0] < 0:  # numbers that fit every check but break the maths
+            raise ValueError("negative")
+        return parts
+
+    def everyone(values):
+        return StagePayload(GATHER, known={a: values for a in ids})
+
+    b = local.neighbours[0]
+    runner = StageRunner(local, ids, layout.separator_ids, program())
+    runner.receive(StageMessage(b, 0, everyone(np.ones(3)), None))
+    assert not runner.advance() and runner.ignored == len(ids) - 1 and not runner.done
+    runner.receive(StageMessage(b, 0, everyone(-np.ones(2)), None))
+    runner.advance()
+    assert runner.done and runner.failure is not None and "negative" in runner.failure and runner.result is None

@@ -40,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="agent update rate (default: 100 for block, 0 = as fast as messages come for two-level)")
     p.add_argument("--skip-datasets", action="store_true", help="only the small teams")
+    p.add_argument("--skip-teams", action="store_true", help="only the dataset splits")
     p.add_argument("--json", default=None, metavar="PATH")
     p.set_defaults(func=run)
 
@@ -81,8 +82,9 @@ def run(args: argparse.Namespace) -> int:
                     row = {"dataset": name, **_run(path, workdir, "gauss-newton", args)}
                     results["datasets"].append(row)
                     print(json.dumps(row)[:400], file=sys.stderr, flush=True)
-        teams = (("paper-ring-5", generators.paper_ring(5, seed=1)),
-                 ("random-geometric-12", generators.random_geometric(12, seed=4, noise_t=0.05, noise_r_deg=2.0)))
+        teams = () if args.skip_teams else (
+            ("paper-ring-5", generators.paper_ring(5, seed=1)),
+            ("random-geometric-12", generators.random_geometric(12, seed=4, noise_t=0.05, noise_r_deg=2.0)))
         for label, scenario in teams:
             path = workdir / f"{label}.json"
             save_scenario(scenario, path)

@@ -82,12 +82,12 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0,
     return hops, sent, messages
 
 
-def simulate_two_level(team: Team, init: str = "chordal", coarse_per_agent: int | None = None,
+def simulate_two_level(team: Team, init: str = "chordal", coarse_first: int | None = None,
                        drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS) -> TwoLevelRun:
     """Run every agent of ``team`` to the end of its program (or ``max_hops``)."""
     started = time.perf_counter()
     ids = [local.agent for local in team.locals]
-    agents = [TwoLevelAgent(local, ids, init, coarse_per_agent) for local in team.locals]
+    agents = [TwoLevelAgent(local, ids, init, coarse_first) for local in team.locals]
     hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops)
     d = team.graph.dimension
     t, R = np.zeros((team.graph.n, d)), np.zeros((team.graph.n, d, d))
