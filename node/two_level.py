@@ -46,10 +46,13 @@ CG_RELATIVE = 1e-8
 CG_WINDOW = 5
 CG_MAX_ITERATIONS = 2000
 # Coarse modes: each agent keeps its modes with λ < MODE_THRESHOLD, computing first
-# ⌈COARSE_FIRST / K⌉ of them and at most ⌈COARSE_MOST / K⌉ (K agents).
+# ⌈COARSE_FIRST / K⌉ of them and at most min(⌈COARSE_MOST / K⌉, MODES_MOST) (K agents).  The cap:
+# the eigensolve and E's block rows grow like m²; garage in 4 agents with 320 modes an agent took
+# 63 s in processes against 37 s with 80, although it needed half the hops.
 MODE_THRESHOLD = 1e-2
 COARSE_FIRST = 320
 COARSE_MOST = 1280
+MODES_MOST = 80
 # Blocks up to this many unknowns get their coarse modes from a dense generalized eigensolver.
 DENSE_MODES_LIMIT = 3000
 # Shift of the sparse eigensolver (eigenvalues of (N_A, H_AA) lie in [0, 1]).
@@ -143,8 +146,8 @@ def coarse_modes(system: LocalSystem, first: int, most: int, threshold: float = 
 
     0 ≼ N_A ≼ H_AA, so λ ∈ [0, 1] whatever the units.  At the optimum in 16 blocks 52–60 modes an
     agent are below 1e-2 on parking-garage, 12–18 on torus3D, 5–10 on sphere2500: the threshold
-    only grows garage's coarse space (2.1–3.0× fewer hops there); keeping only the modes below it would
-    cost the others hops (sphere2500/16: 2509 → 4729)."""
+    only grows garage's coarse space (16 agents: 6620 → 2178 hops, 8: 3629 → 1835); keeping only
+    the modes below it would cost the others hops (sphere2500/16: 2509 → 4729)."""
     n = system.own.shape[0]
     m = min(first, most, n)
     while True:

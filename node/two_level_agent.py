@@ -44,7 +44,7 @@ from node.pgo.cost import ISOTROPIC, sesync_cost
 from node.pgo.linearise import linearise
 from node.pgo.manifold import project, retract, rotation_dim
 from node.pgo.ps import MAX_HALVINGS
-from node.two_level import COARSE_FIRST, COARSE_MOST, Layout, TeamSolver
+from node.two_level import COARSE_FIRST, COARSE_MOST, MODES_MOST, Layout, TeamSolver
 
 MAX_OUTER = 100
 # A Gauss–Newton solve may stop once CG lowers the model by at most this fraction of f per window.
@@ -57,7 +57,8 @@ class TwoLevelAgent:
 
     ``team``: every agent id (the gathers wait for all of them); ``coarse_first``: the coarse
     modes an agent computes first (default ⌈COARSE_FIRST / team size⌉; it keeps those below
-    ``MODE_THRESHOLD``, computing more up to ⌈COARSE_MOST / team size⌉ while all are);
+    ``MODE_THRESHOLD``, computing more up to min(⌈COARSE_MOST / team size⌉, MODES_MOST) while
+    all are);
     ``init``: ``chordal`` or ``given``.
     """
 
@@ -70,7 +71,7 @@ class TwoLevelAgent:
         self.R = local.initial_R.copy()
         self.phase = ROTATION if init == "chordal" else GAUSS_NEWTON
         self._first = coarse_first or math.ceil(COARSE_FIRST / len(self.team))
-        self._most = max(self._first, math.ceil(COARSE_MOST / len(self.team)))
+        self._most = max(self._first, min(math.ceil(COARSE_MOST / len(self.team)), MODES_MOST))
         self.cost: float | None = None
         self.costs: list[float] = []  # the team's cost at the Gauss–Newton start and after each accepted step
         self.outer = 0

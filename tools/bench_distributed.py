@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--graphs", default=",".join(DATASETS), help="comma-separated g2o files in DIR")
     p.add_argument("--agents", default="4,8,16", help="comma-separated splits")
     p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--timeout", type=float, default=120.0, metavar="S", help="time budget per run")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="time budget per run")
     p.add_argument("--gn-method", choices=GN_METHODS, default="two-level",
                    help="the gauss-newton method of the dataset runs and teams (block: barrier-free updates)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
