@@ -31,7 +31,6 @@ import numpy as np
 from node.local_graph import LocalGraph
 
 EXCHANGE, GATHER, DONE = "exchange", "gather", "done"
-KINDS = (EXCHANGE, GATHER, DONE)
 
 
 @dataclass(frozen=True)

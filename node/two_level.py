@@ -84,7 +84,8 @@ class Layout:
         return np.unique(np.concatenate(sends)) if sends else np.zeros(0, dtype=np.int64)
 
     @cached_property
-    def _separator_slots(self) -> np.ndarray:
+    def separator_slots(self) -> np.ndarray:
+        """Positions of :attr:`separator_ids` among the agent's own poses."""
         return self.local.own_slots(self.separator_ids)
 
     def separator_rows(self, vector: np.ndarray) -> np.ndarray:
@@ -92,7 +93,7 @@ class Layout:
         w = vector.shape[1]
         full = np.zeros((self.local.k, self.block, w))
         full[self.free] = vector.reshape(int(self.free.sum()), self.block, w)
-        return full[self._separator_slots].reshape(self.separator_ids.size, self.block * w)
+        return full[self.separator_slots].reshape(self.separator_ids.size, self.block * w)
 
     def foreign_vector(self, received: dict[int, tuple[np.ndarray, np.ndarray]], w: int) -> np.ndarray:
         """The neighbours' separator rows placed on the foreign unknowns, ``(q·block, w)``."""
@@ -189,7 +190,6 @@ class Coarse:
     Z: np.ndarray
     offset: int
     factor: tuple[np.ndarray, bool] | None
-    size: int
     sizes: dict[int, int]  # m of every agent
 
     def solve(self, c: np.ndarray) -> np.ndarray:
@@ -227,7 +227,7 @@ def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: in
             at += count
     E = 0.5 * (E + E.T)
     factor = sla.cho_factor(E) if total else None
-    return Coarse(Z=Z, offset=offsets[local.agent], factor=factor, size=total, sizes=sizes)
+    return Coarse(Z=Z, offset=offsets[local.agent], factor=factor, sizes=sizes)
 
 
 def _check_coarse_rows(team: list[int], rows_of_all: list[np.ndarray], sizes: dict[int, int]) -> None:

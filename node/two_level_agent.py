@@ -106,7 +106,7 @@ class TwoLevelAgent:
     # -- the program -------------------------------------------------------------------------
     def _exchange_values(self, *arrays: np.ndarray) -> Generator[Exchange, object, list[np.ndarray]]:
         """Send the separator poses' current values; returns the foreign values, same shapes."""
-        slots = self.local.own_slots(self._layouts["pose"].separator_ids)
+        slots = self._layouts["pose"].separator_slots
         rows = np.concatenate([a[slots].reshape(len(slots), int(np.prod(a.shape[1:]))) for a in arrays], axis=1)
         received = yield Exchange(rows)
         widths = [int(np.prod(a.shape[1:])) for a in arrays]

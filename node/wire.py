@@ -111,6 +111,15 @@ def _floats(value: Any, length: int) -> np.ndarray | Rejected:
     return arr
 
 
+def _stamp(value: Any) -> Rejected | None:
+    """The sender's clock must be a finite number (not a bool)."""
+    if not isinstance(value, (float, int)) or isinstance(value, bool):
+        return Rejected("type")
+    if not math.isfinite(value):
+        return Rejected("nonfinite")
+    return None
+
+
 def encode_state(agent: int, inc: int, k: int, t: np.ndarray, x: np.ndarray, stamp: float) -> bytes:
     """Pack a state message."""
     return msgpack.packb(
@@ -135,10 +144,9 @@ def decode_state(payload: bytes, key_id: int, dimension: int = 3) -> State | Rej
         return Rejected("schema")
     if not (_is_int(msg["id"]) and _is_int(msg["inc"]) and _is_int(msg["k"])):
         return Rejected("type")
-    if not isinstance(msg["stamp"], (float, int)) or isinstance(msg["stamp"], bool):
-        return Rejected("type")
-    if not math.isfinite(msg["stamp"]):
-        return Rejected("nonfinite")
+    stamp = _stamp(msg["stamp"])
+    if stamp is not None:
+        return stamp
     if msg["id"] != key_id:
         return Rejected("id_mismatch")
     if msg["k"] < 0:
@@ -331,10 +339,9 @@ def decode_pose_state(payload: bytes, key_id: int, dimension: int = 3) -> PoseSt
     if not (_is_int(msg["inc"]) and _is_int(msg["k"]) and msg["k"] >= 0 and isinstance(msg["phase"], str)
             and isinstance(msg["settled"], bool)):
         return Rejected("type")
-    if not isinstance(msg["stamp"], (float, int)) or isinstance(msg["stamp"], bool):
-        return Rejected("type")
-    if not math.isfinite(msg["stamp"]):
-        return Rejected("nonfinite")
+    stamp = _stamp(msg["stamp"])
+    if stamp is not None:
+        return stamp
     ids = _ids(msg["ids"])
     if isinstance(ids, Rejected):
         return ids
@@ -510,10 +517,9 @@ def decode_stage_state(payload: bytes, key_id: int) -> StageState | Rejected:
         return msg
     if not (_is_int(msg["inc"]) and _is_int(msg["k"]) and msg["k"] >= 0 and _is_int(msg["stage"]) and msg["stage"] >= 0):
         return Rejected("type")
-    if not isinstance(msg["stamp"], (float, int)) or isinstance(msg["stamp"], bool):
-        return Rejected("type")
-    if not math.isfinite(msg["stamp"]):
-        return Rejected("nonfinite")
+    stamp = _stamp(msg["stamp"])
+    if stamp is not None:
+        return stamp
     current = _stage_payload(msg["cur"])
     if isinstance(current, Rejected):
         return current

@@ -22,7 +22,9 @@ from tools.simulator_gn import team_from_graph, simulate
 GAP = 1e-6
 
 
-def _trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
+def trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
+    """A random trajectory graph of n poses split into ``agents`` contiguous blocks, from its
+    odometry guess, and its RS+PS optimal cost (also used by ``tests/test_two_level.py``)."""
     graph, _, _ = random_graph(np.random.default_rng(seed), n=n, loops=50, rot_std=0.05, trans_std=0.1)
     t0, R0 = chain(graph)  # odometry guess
     owner = (np.arange(n) * agents // n).astype(np.int64)
@@ -33,7 +35,7 @@ def _trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
 def test_a_four_agent_trajectory_split_reaches_the_centralized_cost(schedule: str, relaxation: float) -> None:
     """From the odometry guess, via the distributed chordal start; in the Gauss–Newton phase the
     cost never rises under Gauss–Seidel and delay-free asynchronous updates (block coordinate descent)."""
-    team, f_star = _trajectory_team()
+    team, f_star = trajectory_team()
     run = simulate(team, schedule, AgentOptions(relaxation=relaxation), max_rounds=1000, target=f_star)
     assert run.converged and run.gaps[-1] <= GAP
     assert run.phase_from["rotation"] == 0 < run.phase_from["translation"] < run.phase_from["gauss-newton"]
@@ -48,7 +50,7 @@ def test_stale_values_and_lost_messages_still_converge() -> None:
     """Delays of up to two update periods and 10 % lost messages: plain updates (ω = 1) converge;
     in the ordered mode the run is Gauss–Seidel whatever the delays — the cost never rises, even
     over-relaxed."""
-    team, f_star = _trajectory_team(seed=12)
+    team, f_star = trajectory_team(seed=12)
     options = AsyncOptions(delay=1.0, drop=0.1, seed=3)
     plain = simulate(team, "async", AgentOptions(), max_rounds=1500, target=f_star, async_options=options)
     assert plain.converged and plain.gaps[-1] <= GAP

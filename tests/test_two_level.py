@@ -14,29 +14,20 @@ from hypothesis import strategies as st
 from node.bsp import DONE, EXCHANGE, GATHER, Exchange, Gather, StageMessage, StagePayload, StageRunner
 from node.pgo.cost import ISOTROPIC
 from node.pgo.linearise import BlockSystem, linearise
-from node.pgo.noise import chain
 from node.pgo.pipeline import solve
 from node.two_level import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
 from node.wire import REASONS, Rejected, StageState, decode_stage_state, encode_stage_state
-from tests.test_pgo_cost import random_graph
+from tests.test_gauss_newton_team import trajectory_team
 from tools.g2o import read_g2o
-from tools.simulator_gn import team_from_graph
 from tools.simulator_two_level import run_stages, simulate_two_level
 
 GAP = 1e-6
 
 
-def _trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
-    graph, _, _ = random_graph(np.random.default_rng(seed), n=n, loops=50, rot_std=0.05, trans_std=0.1)
-    t0, R0 = chain(graph)  # odometry guess
-    owner = (np.arange(n) * agents // n).astype(np.int64)
-    return team_from_graph(graph, owner, t0, R0), solve(graph, "rs+ps").sesync.total
-
-
 def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
     """The Gauss–Newton system of the whole graph (pose 0 held) at a perturbed point, solved by the
     agents' coarse space + PCG from their rows only, equals scipy's sparse direct solve."""
-    team, _ = _trajectory_team(seed=5, n=60, agents=3)
+    team, _ = trajectory_team(seed=5, n=60, agents=3)
     g = team.graph
     t_all, R_all = np.zeros((g.n, 3)), np.zeros((g.n, 3, 3))
     for local in team.locals:
@@ -73,7 +64,7 @@ def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
 
 
 def test_a_four_agent_split_reaches_the_centralized_cost_and_the_cost_never_rises() -> None:
-    team, f_star = _trajectory_team()
+    team, f_star = trajectory_team()
     run = simulate_two_level(team)
     assert run.finished
     assert abs(run.cost - f_star) <= GAP * f_star
@@ -82,7 +73,7 @@ def test_a_four_agent_split_reaches_the_centralized_cost_and_the_cost_never_rise
 
 def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
     """The stages are lock-step: 30 % of the messages lost changes when, never what, is computed."""
-    team, _ = _trajectory_team(seed=12, n=48, agents=3)
+    team, _ = trajectory_team(seed=12, n=48, agents=3)
     clean = simulate_two_level(team)
     lossy = simulate_two_level(team, drop=0.3, seed=4)
     assert lossy.hops > clean.hops
@@ -101,7 +92,7 @@ def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stal
 
 
 def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
-    team, _ = _trajectory_team(seed=5, n=40, agents=4)
+    team, _ = trajectory_team(seed=5, n=40, agents=4)
     local = team.locals[1]
     layout = Layout(local, ~local.anchored, 1)
 
@@ -180,7 +171,7 @@ def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch) 
     quotients, H_AA-orthonormal."""
     import node.two_level as two_level
 
-    team, _ = _trajectory_team(seed=3, n=120, agents=2)
+    team, _ = trajectory_team(seed=3, n=120, agents=2)
     local = team.locals[1]
     layout = Layout(local, ~local.anchored, 6)
     t_all = np.concatenate([local.initial_t, np.zeros((local.q, 3))])
@@ -232,7 +223,7 @@ def test_mutated_stage_messages_are_rejected_with_a_reason_or_decode_sane() -> N
 
 
 def test_contributions_of_the_wrong_length_are_ignored_and_a_broken_program_stops_cleanly() -> None:
-    team, _ = _trajectory_team(seed=5, n=40, agents=4)
+    team, _ = trajectory_team(seed=5, n=40, agents=4)
     local = team.locals[1]
     ids = [loc.agent for loc in team.locals]
     layout = Layout(local, ~local.anchored, 1)
