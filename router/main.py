@@ -11,9 +11,9 @@ import argparse
 import sys
 import threading
 
-from node import zconfig
-from node.lifecycle import stop_on_signals, watch_parent
-from node.security import add_security_options, security_from_args
+from swarmpose.runtime import zconfig
+from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
+from swarmpose.runtime.security import add_security_options, security_from_args
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 
@@ -53,8 +53,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m router.main ...``: the router alone, without importing the operator tools."""
-    from node.errors import SwarmposeError
+    """``python -m swarmpose.router.main ...``: the router alone, without importing the operator tools."""
+    from swarmpose.errors import SwarmposeError
 
     parser = argparse.ArgumentParser(prog="swarmpose")
     sub = parser.add_subparsers(dest="command", required=True)

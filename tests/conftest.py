@@ -35,8 +35,8 @@ def scenario_file(tmp_path: Path) -> Callable[..., Path]:
     ``kind`` is ``paper-ring``, ``grid`` (kwargs ``width``, ``height``) or
     ``random-geometric``; the scenario is saved as ``tmp_path/<name or kind>.json``.
     """
-    from node.scenario import save_scenario
-    from tools import generators
+    from swarmpose.problem.scenario import save_scenario
+    from swarmpose.tools.scenarios import generators
 
     makers = {"paper-ring": generators.paper_ring, "grid": generators.grid, "random-geometric": generators.random_geometric}
 
@@ -64,8 +64,8 @@ def g2o_file(tmp_path: Path) -> Callable[..., Path]:
 
 @pytest.fixture
 def run_cli(capsys: pytest.CaptureFixture[str]) -> Callable[..., tuple[int, str, str]]:
-    """Run ``tools.cli.main(argv)`` in-process; returns ``(exit code, stdout, stderr)``."""
-    from tools.cli import main
+    """Run ``swarmpose.tools.cli.main(argv)`` in-process; returns ``(exit code, stdout, stderr)``."""
+    from swarmpose.tools.cli import main
 
     def run(*argv: str) -> tuple[int, str, str]:
         capsys.readouterr()
@@ -81,10 +81,10 @@ def run_cli(capsys: pytest.CaptureFixture[str]) -> Callable[..., tuple[int, str,
 
 def swarmpose_command() -> list[str]:
     """The ``swarmpose`` console script of this interpreter (beside it, else on PATH), or
-    ``python -m tools.cli`` when the package is not installed as a distribution."""
+    ``python -m swarmpose.tools.cli`` when the package is not installed as a distribution."""
     beside = Path(sys.executable).with_name("swarmpose")
     exe = str(beside) if beside.is_file() else shutil.which("swarmpose")
-    return [exe] if exe else [sys.executable, "-m", "tools.cli"]
+    return [exe] if exe else [sys.executable, "-m", "swarmpose.tools.cli"]
 
 
 @pytest.fixture
@@ -102,8 +102,8 @@ def run_process() -> Callable[..., subprocess.CompletedProcess[str]]:
 @pytest.fixture
 def ring(tmp_path: Path) -> Path:
     """The consensus paper's 5-agent ring (seed 1) as a scenario file."""
-    from node.scenario import save_scenario
-    from tools import generators
+    from swarmpose.problem.scenario import save_scenario
+    from swarmpose.tools.scenarios import generators
 
     path = tmp_path / "ring.json"
     save_scenario(generators.paper_ring(5, seed=1), path)

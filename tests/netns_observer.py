@@ -1,6 +1,6 @@
 """A streaming observer for the multi-machine test: ``python -m tests.netns_observer [observe flags]``.
 
-It runs swarmpose's own :class:`tools.observer.Observer` (the one behind ``swarmpose
+It runs swarmpose's own :class:`swarmpose.tools.observe.observer.Observer` (the one behind ``swarmpose
 observe``) with the same connection and security flags, but never stops on a verdict:
 every ``--period`` seconds it prints one JSON line ``{"t", "alive", "events", "distance"}``
 so a test can follow a team through a network partition and back.  It exits on SIGTERM
@@ -15,10 +15,10 @@ import signal
 import threading
 import time
 
-from node import zconfig
-from node.security import add_security_options, security_from_args
-from tools.observer import ObserveOptions, Observer, TeamFeed
-from tools.reference import ConsensusReference
+from swarmpose.runtime import zconfig
+from swarmpose.runtime.security import add_security_options, security_from_args
+from swarmpose.tools.observe.observer import ObserveOptions, Observer, TeamFeed
+from swarmpose.tools.evaluation.truth import ConsensusReference
 
 
 def main() -> int:

@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 
-from node import wire, zconfig
-from node.errors import SwarmposeError
-from node.security import Security
+from swarmpose.runtime import wire, zconfig
+from swarmpose.errors import SwarmposeError
+from swarmpose.runtime.security import Security
 
 CONNECT_TIMEOUT_MS = 500
 

@@ -21,7 +21,7 @@ def unique_namespace(prefix: str = "t") -> str:
 
 def swarmpose(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     """Run ``swarmpose ARGS`` with this interpreter; the child is killed on timeout."""
-    return subprocess.run([sys.executable, "-m", "tools.cli", *args], cwd=REPO, capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", *args], cwd=REPO, capture_output=True, text=True,
                           timeout=timeout)
 
 
@@ -72,8 +72,8 @@ def spawn_team(scenario: Path, tmp_path: Path, *extra: str, timeout: float = 60.
 def distance_to_equilibrium_set(scenario: Path, report: dict, mode: str = "pose") -> float:
     """The reported estimates' relative distance to the simulator's own Theorem 3 set, computed
     from the scenario file (not from what the network said)."""
-    from node.scenario import load_scenario
-    from tools.simulator import build_problem, evaluate
+    from swarmpose.problem.scenario import load_scenario
+    from swarmpose.tools.simulation.consensus import build_problem, evaluate
 
     problem = build_problem(load_scenario(scenario), mode=mode)
     est = sorted(report["estimates"], key=lambda e: e["id"])

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import node
-from node.scenario import load_scenario
-from tools import generators
+import swarmpose
+from swarmpose.problem.scenario import load_scenario
+from swarmpose.tools.scenarios import generators
 
 REQUIRED_KEYS = {"dimension", "n", "m", "connected", "degree", "lambda2", "lambda_max"}
 EYE21 = "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1"
@@ -42,10 +42,10 @@ def test_help_lists_the_commands(run_process):
 def test_version_matches_the_package_and_pyproject(run_process):
     proc = run_process("--version")
     assert proc.returncode == 0
-    assert proc.stdout.strip() == f"swarmpose {node.__version__}"
+    assert proc.stdout.strip() == f"swarmpose {swarmpose.__version__}"
     pyproject = REPO / "pyproject.toml"
     if pyproject.is_file():
-        assert tomllib.loads(pyproject.read_text())["project"]["version"] == node.__version__
+        assert tomllib.loads(pyproject.read_text())["project"]["version"] == swarmpose.__version__
 
 
 def test_no_command_prints_help(run_cli):

@@ -1,4 +1,4 @@
-"""Definitions 1–3 (node.consistency): the checks return the size of the violation."""
+"""Definitions 1–3 (swarmpose.consensus.consistency): the checks return the size of the violation."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node import so2, so3
-from node.consensus import locals_from_graph, stack
-from node.consistency import fuse_graph, global_violation, pairwise_violation, yaw_windings
-from node.equilibrium import minimal_violation
-from node.errors import SwarmposeError
-from tools.generators import grid, paper_ring, random_geometric
+from swarmpose.geometry import so2, so3
+from swarmpose.consensus.law import locals_from_graph, stack
+from swarmpose.consensus.consistency import fuse_graph, global_violation, pairwise_violation, yaw_windings
+from swarmpose.consensus.equilibrium import minimal_violation
+from swarmpose.errors import SwarmposeError
+from swarmpose.tools.scenarios.generators import grid, paper_ring, random_geometric
 
 
 def _perturb(graph, k: int, angle: float, shift: np.ndarray):

@@ -1,4 +1,4 @@
-"""Theorem 3 (node.equilibrium) against independent computations, the mean invariance and the drift."""
+"""Theorem 3 (swarmpose.consensus.equilibrium) against independent computations, the mean invariance and the drift."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node.consensus import locals_from_graph, stack
-from node.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation
-from node.errors import DisconnectedGraphError
-from node.graph import laplacian
-from tools.generators import paper_ring, random_geometric
-from tools.simulator import build_problem, run_sync
+from swarmpose.consensus.law import locals_from_graph, stack
+from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation
+from swarmpose.errors import DisconnectedGraphError
+from swarmpose.problem.graph import laplacian
+from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
+from swarmpose.tools.simulation.consensus import build_problem, run_sync
 
 
 def _paper_svd_set(L: np.ndarray, delta: np.ndarray, tb: np.ndarray) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""The per-agent update law (node.consensus): processing, fusion, the laws and their vectorised form."""
+"""The per-agent update law (swarmpose.consensus.law): processing, fusion, the laws and their vectorised form."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node import so3
-from node.consensus import Bundle, build_local, locals_from_graph, stack, step, step_size, velocities
-from node.consistency import BROKEN_EDGE_FACTOR, fuse, pairwise_rotations
-from node.errors import SwarmposeError
-from node.graph import laplacian, laplacian_extremes
-from tools.generators import paper_ring, random_geometric
+from swarmpose.geometry import so3
+from swarmpose.consensus.law import Bundle, build_local, locals_from_graph, stack, step, step_size, velocities
+from swarmpose.consensus.consistency import BROKEN_EDGE_FACTOR, fuse, pairwise_rotations
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.graph import laplacian, laplacian_extremes
+from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
 
 seeds = st.integers(min_value=0, max_value=10_000)
 
@@ -179,9 +179,9 @@ def test_bad_input_raises_one_line_errors() -> None:
 def test_the_agent_estimator_never_takes_a_non_finite_step() -> None:
     """Neighbour values that are finite (so the wire admits them) but absurd overflow the law: the
     step is not taken and the estimate stays what it was; with sane values it moves again."""
-    from node import wire
-    from node.estimators import ConsensusEstimator
-    from node.local import local_problem
+    from swarmpose.runtime import wire
+    from swarmpose.runtime.families import ConsensusEstimator
+    from swarmpose.problem.local import local_problem
 
     scenario = paper_ring(5, seed=1)
     agents = {a: ConsensusEstimator(local_problem(scenario, a)) for a in range(5)}

@@ -1,4 +1,4 @@
-"""The simulator (tools.simulator): convergence sync/async, divergence, 2-D truth, error to truth."""
+"""The simulator (swarmpose.tools.simulation.consensus): convergence sync/async, divergence, 2-D truth, error to truth."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from node import so2, so3
-from node.consistency import yaw_windings
-from node.errors import SwarmposeError
-from tools.generators import paper_ring, random_geometric
-from tools.simulator import AsyncOptions, build_problem, error_to_truth, run_async, run_sync
+from swarmpose.geometry import so2, so3
+from swarmpose.consensus.consistency import yaw_windings
+from swarmpose.errors import SwarmposeError
+from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
+from swarmpose.tools.simulation.consensus import AsyncOptions, build_problem, error_to_truth, run_async, run_sync
 
 LOSSY = AsyncOptions(rate_spread=0.3, jitter=0.3, drop=0.1, delay=0.5, seed=3)
 

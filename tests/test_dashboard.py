@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from tools.dashboard import render_text, sparkline
-from tools.observer import AgentRow, Snapshot
+from swarmpose.tools.observe.dashboard import render_text, sparkline
+from swarmpose.tools.observe.observer import AgentRow, Snapshot
 
 
 def _snapshot(agents: int, alive: int) -> Snapshot:

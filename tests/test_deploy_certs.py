@@ -11,9 +11,9 @@ import zenoh
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from node import zconfig
-from node.errors import SwarmposeError
-from node.security import Security, load_roles
+from swarmpose.runtime import zconfig
+from swarmpose.errors import SwarmposeError
+from swarmpose.runtime.security import Security, load_roles
 from tests.runtime_helpers import REPO
 
 

@@ -16,12 +16,12 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from node.errors import SwarmposeError
-from node.scenario import save_scenario
-from node.security import Roles, team_policy
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.security import Roles, team_policy
 from tests.runtime_helpers import REPO
-from tools import generators
-from tools.inventory import load_inventory
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.deployment.inventory import load_inventory
 
 DEPLOY = REPO / "deploy"
 EXAMPLE = DEPLOY / "inventory.example.toml"

@@ -8,15 +8,15 @@ import re
 import numpy as np
 import pytest
 
-from node.agent_config import FORMAT, classify_configs, load_agent_config
-from node.errors import SwarmposeError
-from node.local import local_problem
-from node.scenario import load_scenario, save_scenario
+from swarmpose.problem.agent_file import FORMAT, classify_configs, load_agent_config
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.local import local_problem
+from swarmpose.problem.scenario import load_scenario, save_scenario
 from tests.runtime_helpers import unique_namespace, wait_until_gone
-from tools import generators
-from tools.cmd_observe import observe
-from tools.observer import ObserveOptions
-from tools.processes import ProcessGroup, free_port
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.commands.observe import observe
+from swarmpose.tools.observe.observer import ObserveOptions
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 FIELDS = ("agent", "dimension", "neighbours", "to", "t", "R", "initial_t", "initial_x", "known_R", "name")
 
@@ -57,7 +57,7 @@ def test_known_rotation_only_when_the_scenario_has_truth(tmp_path):
     doc = scenario.to_dict()
     doc["truth"] = None
     (tmp_path / "no-truth.json").write_text(json.dumps(doc))
-    from tools.cmd_split import split_scenario
+    from swarmpose.tools.commands.split import split_scenario
 
     split_scenario(load_scenario(tmp_path / "ring.json"), tmp_path / "with")
     split_scenario(load_scenario(tmp_path / "no-truth.json"), tmp_path / "without")
@@ -67,7 +67,7 @@ def test_known_rotation_only_when_the_scenario_has_truth(tmp_path):
 
 def _agent_file(tmp_path, **changes):
     scenario = generators.paper_ring(5, seed=1)
-    from node.agent_config import agent_document
+    from swarmpose.problem.agent_file import agent_document
 
     doc = agent_document(local_problem(scenario, 0), scenario)
     doc.update(changes)
@@ -122,7 +122,7 @@ def test_a_team_runs_from_per_agent_files_alone(tmp_path):
     """Agents given only their own file (no scenario anywhere near them) converge as usual."""
     scenario = generators.paper_ring(5, seed=1)
     save_scenario(scenario, tmp_path / "ring.json")
-    from tools.cmd_split import split_scenario
+    from swarmpose.tools.commands.split import split_scenario
 
     files = split_scenario(scenario, tmp_path / "agents")
     (tmp_path / "ring.json").unlink()

@@ -10,10 +10,10 @@ import re
 import numpy as np
 import pytest
 
-from node import so2, so3
-from node.errors import InputError
-from node.graph import PoseGraph
-from tools.g2o import read_g2o, write_g2o
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import InputError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 
 # Information 6×6 identity as 21 upper-triangular entries, and a full positive-definite one.
 EYE21 = "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1"
@@ -302,7 +302,7 @@ def _quaternion_matrix(qx, qy, qz, qw):
 
 
 def independent_vertex_cost(path) -> float:
-    """SE-Sync cost at the VERTEX guess by a plain per-edge loop, sharing no code with tools.g2o.
+    """SE-Sync cost at the VERTEX guess by a plain per-edge loop, sharing no code with swarmpose.tools.formats.g2o.
 
     f = Σ κ‖R_j − R_i R_ij‖²_F + τ‖t_j − t_i − R_i t_ij‖², τ = 3/tr(I_tt⁻¹), κ = 3/(2 tr(I_RR⁻¹)).
     """

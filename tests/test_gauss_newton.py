@@ -9,17 +9,17 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node import so3
-from node.chordal_init import DistributedChordal
-from node.errors import SwarmposeError
-from node.gauss_newton import BlockGaussNewton
-from node.gn_agent import AgentOptions, GaussNewtonAgent, StateMessage
-from node.graph import PoseGraph
-from node.local_graph import LocalGraph, build_local_graph
-from node.pgo.chordal import chordal_rotations, positions
-from node.pgo.cost import sesync_cost
-from node.pgo.manifold import retract
-from node.pgo.noise import chain
+from swarmpose.geometry import so3
+from swarmpose.gauss_newton.block.chordal import DistributedChordal
+from swarmpose.errors import SwarmposeError
+from swarmpose.gauss_newton.block.step import BlockGaussNewton
+from swarmpose.gauss_newton.block.agent import AgentOptions, GaussNewtonAgent, StateMessage
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.local_graph import LocalGraph, build_local_graph
+from swarmpose.pgo.chordal import chordal_rotations, positions
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.geometry.rotation import retract
+from swarmpose.pgo.noise import chain
 from tests.test_pgo_cost import random_graph
 
 
@@ -120,7 +120,7 @@ def test_repeated_block_steps_reach_the_block_minimiser() -> None:
 
 def test_distributed_chordal_equals_the_centralized_chordal_solution() -> None:
     """Block SOR sweeps converge to the fixed point of the same normal equations: after the block
-    changes fall below 1e-14 the rotations equal node.pgo.chordal's (pose 0 held) and the positions
+    changes fall below 1e-14 the rotations equal swarmpose.pgo.chordal's (pose 0 held) and the positions
     equal (13) with pose 0 at the distributed value, to 1e-9 — the sweeps' residual distance
     (change·ρ/(1 − ρ), ρ < 0.9 here) plus rounding of the Cholesky solves."""
     graph, _, _ = random_graph(np.random.default_rng(7), n=60, loops=40, rot_std=0.05, trans_std=0.1)

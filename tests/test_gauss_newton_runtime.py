@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from node.scenario import save_scenario
+from swarmpose.problem.scenario import save_scenario
 from tests.runtime_helpers import spawn_team
-from tools import generators
+from swarmpose.tools.scenarios import generators
 
 pytestmark = pytest.mark.processes
 

@@ -8,16 +8,16 @@ import json
 import numpy as np
 import pytest
 
-from node.gn_agent import AgentOptions
-from node.graph import PoseGraph
-from node.pgo.noise import chain
-from node.pgo.pipeline import solve
+from swarmpose.gauss_newton.block.agent import AgentOptions
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.noise import chain
+from swarmpose.pgo.pipeline import solve
 from tests.test_pgo_cost import random_graph
-from tools.g2o import read_g2o
-from tools.generators import grid, paper_ring, random_geometric
-from tools.simulate_gn_report import gauss_newton_report
-from tools.simulator import AsyncOptions, build_problem, error_to_truth, run_sync
-from tools.simulator_gn import team_from_graph, simulate
+from swarmpose.tools.formats.g2o import read_g2o
+from swarmpose.tools.scenarios.generators import grid, paper_ring, random_geometric
+from swarmpose.tools.simulation.reports import gauss_newton_report
+from swarmpose.tools.simulation.consensus import AsyncOptions, build_problem, error_to_truth, run_sync
+from swarmpose.tools.simulation.gauss_newton import team_from_graph, simulate
 
 GAP = 1e-6
 

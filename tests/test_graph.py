@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from node import graph as G
-from node.errors import DisconnectedGraphError
-from node.graph import PoseGraph
+from swarmpose.problem import graph as G
+from swarmpose.errors import DisconnectedGraphError
+from swarmpose.problem.graph import PoseGraph
 
 # Directed measurements with repeats: 0→1 twice and 1→0 once (three measurements of one pair).
 I = np.array([0, 0, 1, 1, 2, 3, 0, 2])
@@ -136,7 +136,7 @@ def test_laplacian_extremes_of_a_ring():
 
 @pytest.fixture
 def eigsh_calls(monkeypatch):
-    """Count the calls to the sparse eigensolver inside node.graph."""
+    """Count the calls to the sparse eigensolver inside swarmpose.problem.graph."""
     calls = []
     real = G.eigsh
 

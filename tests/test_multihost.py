@@ -36,11 +36,11 @@ from pathlib import Path
 
 import pytest
 
-from node.scenario import save_scenario
+from swarmpose.problem.scenario import save_scenario
 from tests.runtime_helpers import REPO, read_report, unique_namespace
-from tools import generators
-from tools.cli import main as cli_main
-from tools.plan_runner import PlanGroup, load_plan, observer_command
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.cli import main as cli_main
+from swarmpose.tools.deployment.runner import PlanGroup, load_plan, observer_command
 
 pytestmark = pytest.mark.processes
 

@@ -7,8 +7,8 @@ import time
 import numpy as np
 import pytest
 
-from node import wire
-from node.agent import FRESH_INTERVALS, delay_damping
+from swarmpose.runtime import wire
+from swarmpose.runtime.agent import FRESH_INTERVALS, delay_damping
 
 
 def _held(*ages_s: float) -> dict[int, wire.State]:

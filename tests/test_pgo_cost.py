@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from node import so2, so3
-from node.graph import PoseGraph
-from node.pgo.cost import full_cost, sesync_cost
-from tools.g2o import read_g2o
+from swarmpose.geometry import so2, so3
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.cost import full_cost, sesync_cost
+from swarmpose.tools.formats.g2o import read_g2o
 
 
 def loop_cost(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> float:

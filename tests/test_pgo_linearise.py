@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from node import so2, so3
-from node.pgo.cost import FULL, ISOTROPIC, full_residuals, objective
-from node.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT, BlockSystem, linearise
-from node.pgo.manifold import retract, skew_jacobian, s_vector
+from swarmpose.geometry import so2, so3
+from swarmpose.pgo.cost import FULL, ISOTROPIC, full_residuals, objective
+from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT, BlockSystem, linearise
+from swarmpose.geometry.rotation import retract, skew_jacobian, s_vector
 from tests.test_pgo_cost import random_graph
 
 H_STEP = 1e-6

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from node import so2, so3
-from node.pgo.cost import sesync_cost
-from node.pgo.noise import add_isotropic_noise, chain, scale_noise
-from node.pose import relative
+from swarmpose.geometry import so2, so3
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.pgo.noise import add_isotropic_noise, chain, scale_noise
+from swarmpose.geometry.pose import relative
 from tests.test_pgo_cost import random_graph
-from tools.g2o import read_g2o, write_g2o
+from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 
 
 @pytest.mark.parametrize("d", [2, 3])

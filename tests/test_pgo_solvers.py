@@ -7,17 +7,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from node import so2, so3
-from node.errors import DisconnectedGraphError, SwarmposeError
-from node.graph import PoseGraph
-from node.pgo.chordal import chordal_rotations, positions
-from node.pgo.cost import FULL, full_cost, sesync_cost
-from node.pgo.pipeline import anchor_of, solve
-from node.pgo.ps import pose_synchronisation
-from node.pgo.rs import rotation_synchronisation
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import DisconnectedGraphError, SwarmposeError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.chordal import chordal_rotations, positions
+from swarmpose.pgo.cost import FULL, full_cost, sesync_cost
+from swarmpose.pgo.pipeline import anchor_of, solve
+from swarmpose.pgo.ps import pose_synchronisation
+from swarmpose.pgo.rs import rotation_synchronisation
 from tests.test_pgo_cost import random_graph
-from tools.bench_solve import README_BEST, gtsam_problem, gtsam_solve
-from tools.g2o import read_g2o
+from swarmpose.tools.bench.solve import README_BEST, gtsam_problem, gtsam_solve
+from swarmpose.tools.formats.g2o import read_g2o
 
 ACCURACY = 1e-6
 
@@ -121,7 +121,7 @@ def test_ps_on_a_subset_keeps_the_others_fixed() -> None:
 
 
 def test_full_information_reaches_a_stationary_point() -> None:
-    from node.pgo.linearise import BlockSystem, linearise
+    from swarmpose.pgo.linearise import BlockSystem, linearise
 
     graph, _, _ = random_graph(np.random.default_rng(13), n=30, loops=40, rot_std=0.05, trans_std=0.1)
     solution = solve(graph, information=FULL, cost_threshold=0.0)

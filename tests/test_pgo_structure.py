@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from node.graph import PoseGraph, incidence, laplacian
-from node.pgo.linalg import inverse_diagonal
-from node.pgo.structure import complete_graph_abar, structural_parameter
+from swarmpose.problem.graph import PoseGraph, incidence, laplacian
+from swarmpose.pgo.linalg import inverse_diagonal
+from swarmpose.pgo.structure import complete_graph_abar, structural_parameter
 from tests.test_pgo_cost import random_graph
 
 

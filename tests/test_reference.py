@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from node import wire
-from node.estimators import ConsensusEstimator
-from node.local import local_problem
-from tools.generators import paper_ring
-from tools.reference import ConsensusReference
+from swarmpose.runtime import wire
+from swarmpose.runtime.families import ConsensusEstimator
+from swarmpose.problem.local import local_problem
+from swarmpose.tools.scenarios.generators import paper_ring
+from swarmpose.tools.evaluation.truth import ConsensusReference
 
 
 def test_error_to_truth_of_a_diverged_team_is_none_not_a_crash():

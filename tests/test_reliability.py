@@ -12,13 +12,13 @@ import time
 
 import pytest
 
-from node import zconfig
+from swarmpose.runtime import zconfig
 from tests.runtime_helpers import (
     REPO, distance_to_equilibrium_set, read_report, spawn_team, unique_namespace, wait_until_gone,
 )
 from tests.test_wire_fuzz import corpus
-from tools.observer import TeamFeed
-from tools.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.observer import TeamFeed
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes
 
@@ -134,7 +134,7 @@ def test_garbage_publisher_is_rejected_and_counted_and_the_run_converges(ring, t
             thread = threading.Thread(target=blast, daemon=True)
             thread.start()
             try:
-                proc = subprocess.run([sys.executable, "-m", "tools.cli", "spawn", str(ring), "--connect", endpoint,
+                proc = subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(ring), "--connect", endpoint,
                                        "--namespace", ns, "--json", str(report_path), "--timeout", "60"],
                                       cwd=REPO, capture_output=True, text=True, timeout=120)
             finally:

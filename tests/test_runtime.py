@@ -14,15 +14,15 @@ import time
 
 import pytest
 
-from node import zconfig
-from node.scenario import save_scenario
+from swarmpose.runtime import zconfig
+from swarmpose.problem.scenario import save_scenario
 from tests.runtime_helpers import (
     REPO, distance_to_equilibrium_set, processes_matching, spawn_team, swarmpose, unique_namespace,
     wait_until_gone,
 )
-from tools import generators
-from tools.observer import TeamFeed
-from tools.processes import ProcessGroup, free_port
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.observe.observer import TeamFeed
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes
 
@@ -87,16 +87,16 @@ def test_observer_reports_a_killed_agent_within_one_second(ring, tmp_path):
 
 
 def _start_spawn(scenario, ns: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "tools.cli", "spawn", str(scenario), "--namespace", ns,
+    return subprocess.Popen([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(scenario), "--namespace", ns,
                              "--timeout", "120", "--tol", "1e-300"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _wait_for_agents(ns: str, count: int, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
-    while len([p for p in processes_matching(ns) if "node.agent_cli" in p]) < count and time.monotonic() < deadline:
+    while len([p for p in processes_matching(ns) if "swarmpose.runtime.main" in p]) < count and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert len([p for p in processes_matching(ns) if "node.agent_cli" in p]) == count
+    assert len([p for p in processes_matching(ns) if "swarmpose.runtime.main" in p]) == count
 
 
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM])

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from node import pose, so2, so3
-from node.errors import DisconnectedGraphError, InputError, SwarmposeError
-from node.graph import components
-from node.scenario import FORMAT, Scenario, load_scenario, save_scenario, scenario_from_dict
-from tools import generators
-from tools.generators import from_g2o, grid, paper_ring, random_geometric
+from swarmpose.geometry import pose, so2, so3
+from swarmpose.errors import DisconnectedGraphError, InputError, SwarmposeError
+from swarmpose.problem.graph import components
+from swarmpose.problem.scenario import FORMAT, Scenario, load_scenario, save_scenario, scenario_from_dict
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.scenarios.generators import from_g2o, grid, paper_ring, random_geometric
 
 EYE21 = "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1"
 INFO_B = "4 0 0 0 0 0 4 0 0 0 0 4 0 0 0 9 0 0 9 0 9"

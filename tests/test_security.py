@@ -23,16 +23,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from node import zconfig
-from node.errors import SwarmposeError
-from node.scenario import load_scenario, save_scenario
-from node.security import Security
+from swarmpose.runtime import zconfig
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.scenario import load_scenario, save_scenario
+from swarmpose.runtime.security import Security
 from tests.runtime_helpers import REPO, read_report, unique_namespace, wait_until_gone
-from tools import generators
-from tools.certs import make_pki
-from tools.inventory import SecuritySpec
-from tools.plan_runner import PlanGroup, observer_command, write_loopback_plan
-from tools.simulator import build_problem, evaluate
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.deployment.certs import make_pki
+from swarmpose.tools.deployment.inventory import SecuritySpec
+from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
+from swarmpose.tools.simulation.consensus import build_problem, evaluate
 
 pytestmark = pytest.mark.processes
 

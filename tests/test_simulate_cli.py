@@ -78,7 +78,7 @@ def test_simulate_errors_are_one_line(run_cli, tmp_path: Path, scenario_file) ->
 
 
 def test_figures_writes_both_pngs(run_cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from tools import cmd_figures
+    from swarmpose.tools.commands import figures as cmd_figures
 
     monkeypatch.setattr(cmd_figures, "DIVERGENCE_TIME", 10.0)
     monkeypatch.setattr(cmd_figures, "CONVERGENCE_TIME", 3.0)

@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 
-from node.scenario import save_scenario
-from tools import generators
-from tools.cli import main
+from swarmpose.problem.scenario import save_scenario
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.cli import main
 
 
 def test_simulate_gauss_newton_reaches_the_centralized_cost(tmp_path, capsys):

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from node import pose, so2, so3
-from node.errors import GeometryError
+from swarmpose.geometry import pose, so2, so3
+from swarmpose.errors import GeometryError
 
 PROPERTY = settings(max_examples=60, deadline=None, database=None)
 EPS = np.finfo(np.float64).eps

@@ -9,11 +9,11 @@ import json
 import numpy as np
 import pytest
 
-from node import so3
-from node.errors import SwarmposeError
+from swarmpose.geometry import so3
+from swarmpose.errors import SwarmposeError
 from tests.test_pgo_cost import loop_cost, random_graph
-from tools import cmd_perturb
-from tools.g2o import read_g2o, write_g2o
+from swarmpose.tools.commands import perturb as cmd_perturb
+from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 
 DATASETS = ["parking-garage.g2o", "sphere_bignoise_vertex3.g2o", "torus3D.g2o", "sphere2500.g2o",
             "intel.g2o", "input_M3500_g2o.g2o"]

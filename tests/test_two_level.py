@@ -11,15 +11,15 @@ import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node.bsp import DONE, EXCHANGE, GATHER, Exchange, Gather, StageMessage, StagePayload, StageRunner
-from node.pgo.cost import ISOTROPIC
-from node.pgo.linearise import BlockSystem, linearise
-from node.pgo.pipeline import solve
-from node.two_level import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
-from node.wire import REASONS, Rejected, StageState, decode_stage_state, encode_stage_state
+from swarmpose.gauss_newton.two_level.stages import DONE, EXCHANGE, GATHER, Exchange, Gather, StageMessage, StagePayload, StageRunner
+from swarmpose.pgo.cost import ISOTROPIC
+from swarmpose.pgo.linearise import BlockSystem, linearise
+from swarmpose.pgo.pipeline import solve
+from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
+from swarmpose.runtime.wire import REASONS, Rejected, StageState, decode_stage_state, encode_stage_state
 from tests.test_gauss_newton_team import trajectory_team
-from tools.g2o import read_g2o
-from tools.simulator_two_level import run_stages, simulate_two_level
+from swarmpose.tools.formats.g2o import read_g2o
+from swarmpose.tools.simulation.two_level import run_stages, simulate_two_level
 
 GAP = 1e-6
 
@@ -82,8 +82,8 @@ def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
 
 def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(datasets_dir) -> None:
     """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
-    from tools.generators import from_g2o
-    from tools.simulator_gn import build_team
+    from swarmpose.tools.scenarios.generators import from_g2o
+    from swarmpose.tools.simulation.gauss_newton import build_team
 
     team = build_team(from_g2o(datasets_dir / "parking-garage.g2o", agents=4))
     f_star = solve(read_g2o(datasets_dir / "parking-garage.g2o"), "rs+ps").sesync.total
@@ -169,7 +169,7 @@ def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch) 
     """Large blocks get their modes from shift-invert Lanczos; they are the dense solver's lowest
     modes of (N_A, H_AA) — the six rigid motions (a multiple eigenvalue) included: same Rayleigh
     quotients, H_AA-orthonormal."""
-    import node.two_level as two_level
+    import swarmpose.gauss_newton.two_level.pcg as two_level
 
     team, _ = trajectory_team(seed=3, n=120, agents=2)
     local = team.locals[1]

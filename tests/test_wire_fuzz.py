@@ -17,8 +17,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from node import wire
-from node.neighbours import NeighbourTable
+from swarmpose.runtime import wire
+from swarmpose.runtime.neighbours import NeighbourTable
 
 CORPUS_SIZE = 100_000
 KEY_ID = 3
@@ -29,7 +29,7 @@ def _valid_state(rng: np.random.Generator, k: int) -> bytes:
 
 
 def _valid_meas(rng: np.random.Generator) -> bytes:
-    from node import so3
+    from swarmpose.geometry import so3
 
     R = so3.random_rotations(rng, 2)
     return wire.encode_measurements(KEY_ID, 3, np.array([1, 4]), rng.normal(size=(2, 3)), R,

@@ -11,22 +11,22 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from node import __version__
-from node.errors import SwarmposeError
+from swarmpose import __version__
+from swarmpose.errors import SwarmposeError
 
 # Modules that each contribute subcommands, in the order shown by --help.
 COMMAND_MODULES = (
-    "tools.cmd_scenario",
-    "tools.cmd_info",
-    "router.main",
-    "node.agent_cli",
-    "tools.cmd_observe",
-    "tools.cmd_spawn",
-    "tools.cmd_simulate",
-    "tools.cmd_figures",
-    "tools.cmd_bench",
-    "tools.cmd_deploy",
-    "tools.cmd_solve",
+    "swarmpose.tools.commands.scenario",
+    "swarmpose.tools.commands.info",
+    "swarmpose.router.main",
+    "swarmpose.runtime.main",
+    "swarmpose.tools.commands.observe",
+    "swarmpose.tools.commands.spawn",
+    "swarmpose.tools.commands.simulate",
+    "swarmpose.tools.commands.figures",
+    "swarmpose.tools.commands.bench",
+    "swarmpose.tools.commands.deploy",
+    "swarmpose.tools.commands.solve",
 )
 
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from node.graph import incidence
-from node.pgo.linalg import SparseCholesky
+from swarmpose.problem.graph import incidence
+from swarmpose.pgo.linalg import SparseCholesky
 
 
 class LaplacianSystem:

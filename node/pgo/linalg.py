@@ -17,7 +17,7 @@ import cvxopt.cholmod as cholmod
 import numpy as np
 import scipy.sparse as sp
 
-from node.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError
 
 
 class NotPositiveDefiniteError(SwarmposeError):

@@ -24,7 +24,7 @@ and gets ``a_k = R̂_i t̃_k`` (:data:`LEVER_MEASUREMENT`).  Linearising the pap
 rigid modes of long trajectories get the right curvature: measured from RS, PS takes 3–4
 iterations on every shared dataset with it and 5–37 with (52) as printed (torus: 37 → 4).
 
-*Full information* (Appendix A): the errors of :func:`node.pgo.cost.full_residuals` with
+*Full information* (Appendix A): the errors of :func:`swarmpose.pgo.cost.full_residuals` with
 ``W_k = I_k`` and their exact Jacobians (``C = R_iR̃_k``, ``E = CᵀR_j``, c of that module)::
 
     ∂e_t/∂[Δp_i, δ_i, Δp_j] = [−Cᵀ, Cᵀ[t_j − t_i]×, Cᵀ],   ∂e_r/∂[δ_i, δ_j] = c·N(E)·Cᵀ·[−I, I].
@@ -44,9 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from node.graph import PoseGraph
-from node.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
-from node.pgo.manifold import cross, rotate_vector_frame, rotation_dim, s_vector, skew_jacobian
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
+from swarmpose.geometry.rotation import cross, rotate_vector_frame, rotation_dim, s_vector, skew_jacobian
 
 # Lever arms of the δ_i columns of the translation rows (module docstring).
 LEVER_ESTIMATE, LEVER_MEASUREMENT = "estimate", "measurement"

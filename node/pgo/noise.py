@@ -5,7 +5,7 @@
   with ``t̄ = R_iᵀ(p_j − p_i)``, and ``R̃' = R̄·exp(η·θ·a)`` where ``R̄ = R_iᵀR_j`` and
   ``exp(θ·a) = R̄ᵀR̃`` is the rotation noise (right factor, as in (1)).
 * :func:`add_isotropic_noise` — isotropic rotation noise of random axis (wrapped normal, the
-  Langevin-like distribution of :func:`node.so3.isotropic_noise`) and Gaussian translation noise,
+  Langevin-like distribution of :func:`swarmpose.geometry.so3.isotropic_noise`) and Gaussian translation noise,
   on the reference's noise-free measurements or on the file's own.  With weights set from the
   noise, ``τ = 1/σ²`` and ``κ = 1/(2σ_R²)``, f is twice the negative log-likelihood
   (``‖R − R'‖²_F ≈ 2θ²``), the ML weighting of Appendix I.
@@ -22,10 +22,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from node import so2, so3
-from node.errors import SwarmposeError
-from node.graph import PoseGraph
-from node.pose import relative
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry.pose import relative
 
 
 def _noise_free(graph: PoseGraph, t_ref: np.ndarray, R_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,14 +13,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from node.errors import SwarmposeError
-from node.graph import PoseGraph
-from node.pgo.chordal import chordal_rotations, positions
-from node.pgo.cost import ISOTROPIC, CostParts, objective, sesync_cost
-from node.pgo.laplacian import LaplacianSystem
-from node.pgo.linearise import LEVER_ESTIMATE
-from node.pgo.ps import COST_THRESHOLD, pose_synchronisation
-from node.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS, rotation_synchronisation
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.chordal import chordal_rotations, positions
+from swarmpose.pgo.cost import ISOTROPIC, CostParts, objective, sesync_cost
+from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.linearise import LEVER_ESTIMATE
+from swarmpose.pgo.ps import COST_THRESHOLD, pose_synchronisation
+from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS, rotation_synchronisation
 
 METHODS = ("chordal", "rs", "rs+ps", "ps")
 INITS = ("chordal", "file")

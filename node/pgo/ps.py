@@ -1,6 +1,6 @@
 """PS, Algorithm 2: Gauss–Newton pose synchronisation on δ and the positions jointly.
 
-Each iteration linearises the objective at the current poses (:mod:`node.pgo.linearise`: the
+Each iteration linearises the objective at the current poses (:mod:`swarmpose.pgo.linearise`: the
 system G of (53) for f, or the Appendix A form (62) with the information matrices), solves the
 sparse normal equations ``GᵀG·x = −Gᵀr`` (56) with a sparse Cholesky factorisation whose
 symbolic analysis is done once, and applies ``t ← t + Δp``, ``R ← Ψ(δ)R`` (lines 15–20, δ
@@ -23,14 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from node.graph import PoseGraph
-from node.pgo.chordal import positions
-from node.pgo.cost import FULL, ISOTROPIC, objective
-from node.pgo.linalg import SparseCholesky
-from node.pgo.laplacian import LaplacianSystem
-from node.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
-from node.pgo.manifold import retract, rotation_dim
-from node.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.chordal import positions
+from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
+from swarmpose.pgo.linalg import SparseCholesky
+from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
+from swarmpose.geometry.rotation import retract, rotation_dim
+from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 
 # §VIII: cost_th = 1e-7.
 COST_THRESHOLD = 1e-7
@@ -63,7 +63,7 @@ def pose_synchronisation(
 ) -> PSResult:
     """Algorithm 2 from ``(t0, R0)``; poses with ``free == False`` stay where they are.
 
-    ``lever`` selects the linearisation of the translation term (:mod:`node.pgo.linearise`);
+    ``lever`` selects the linearisation of the translation term (:mod:`swarmpose.pgo.linearise`);
     ``positions_system`` is the factorised τ-Laplacian of (13), when the caller has it.
     """
     free = np.asarray(free, dtype=bool)

@@ -6,7 +6,7 @@ diagonal entry is its max norm (Proposition 2) — the effective resistance from
 farthest pose.  (50): a complete graph on n + 1 vertices has ``ā = √(2/(n + 1))``.
 
 Exact methods, never the dense n×n inverse: for (47), selected inversion of the sparse Cholesky
-factor of 𝓛 (:func:`node.pgo.linalg.inverse_diagonal`, ≈1 s for n ≈ 10⁴, see
+factor of 𝓛 (:func:`swarmpose.pgo.linalg.inverse_diagonal`, ≈1 s for n ≈ 10⁴, see
 ``docs/solvers.md``); for (46), whose matrix is not an inverse, one factorisation of AᵀΩA and
 solves for the identity in column blocks, keeping ``diag(X_bᵀ·AᵀΩ²A·X_b)`` of each block
 (O(n·nnz) work, O(n·block) memory).
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from node.graph import PoseGraph, laplacian
-from node.pgo.laplacian import LaplacianSystem
-from node.pgo.linalg import inverse_diagonal
+from swarmpose.problem.graph import PoseGraph, laplacian
+from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.linalg import inverse_diagonal
 
 # Right-hand sides per block solve: 10⁴ × 512 doubles ≈ 40 MB of workspace.
 BLOCK = 512
@@ -52,7 +52,7 @@ def _sandwich_diagonal(system: LaplacianSystem, S: sp.spmatrix) -> np.ndarray:
 def structural_parameter(graph: PoseGraph, weights: np.ndarray | None = None, anchor: int = 0) -> Structure:
     """ā of (47) (``weights=None``) or of (46) with ``Ω = diag(weights)``, anchored at ``anchor``.
 
-    Raises :class:`~node.errors.DisconnectedGraphError` for a disconnected graph (𝓛 singular).
+    Raises :class:`~swarmpose.errors.DisconnectedGraphError` for a disconnected graph (𝓛 singular).
     """
     graph.check_connected()
     free = np.ones(graph.n, dtype=bool)

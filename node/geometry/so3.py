@@ -1,0 +1,210 @@
+"""SO(3): hat/vee, exp/log, quaternions, projections, the δ = a·sinθ parameterisation,
+the axis-angle interaction matrix, and random rotations.
+
+Every function is vectorised over leading batch axes (``(..., 3)`` vectors, ``(..., 3, 3)``
+matrices) and works in float64.  Conventions:
+
+* axis-angle ``x = θ·u`` with ``θ = ‖x‖``, ``R = exp(x^)`` (consensus paper, §II);
+* quaternions in g2o order ``(qx, qy, qz, qw)``;
+* body-frame angular velocity: ``Ṙ = R·ω^``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from swarmpose.errors import GeometryError
+
+# Below this angle the closed forms are replaced by their Taylor series.
+SMALL_ANGLE = 1e-4
+# Quaternions shorter than this cannot be normalised meaningfully.
+MIN_QUATERNION_NORM = 1e-8
+
+
+def hat(v: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``v^`` of ``(..., 3)`` vectors, so that ``hat(a) @ b = a × b``."""
+    v = np.asarray(v, dtype=np.float64)
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    out[..., 0, 1] = -v[..., 2]
+    out[..., 0, 2] = v[..., 1]
+    out[..., 1, 0] = v[..., 2]
+    out[..., 1, 2] = -v[..., 0]
+    out[..., 2, 0] = -v[..., 1]
+    out[..., 2, 1] = v[..., 0]
+    return out
+
+
+def vee(S: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`hat` for skew-symmetric ``(..., 3, 3)`` matrices."""
+    S = np.asarray(S, dtype=np.float64)
+    return np.stack([S[..., 2, 1], S[..., 0, 2], S[..., 1, 0]], axis=-1)
+
+
+def skew_vector(A: np.ndarray) -> np.ndarray:
+    """The operator ``s(A)`` of the Gauss–Newton paper, eq. (4): ``vee(Skew(A))``.
+
+    For a rotation ``R = exp(θ·a^)`` this is ``a·sinθ`` (the δ of eq. (6)).
+    """
+    A = np.asarray(A, dtype=np.float64)
+    return 0.5 * np.stack(
+        [A[..., 2, 1] - A[..., 1, 2], A[..., 0, 2] - A[..., 2, 0], A[..., 1, 0] - A[..., 0, 1]],
+        axis=-1,
+    )
+
+
+def _batched(fn, arr: np.ndarray, tail: int) -> np.ndarray:
+    """Apply a scipy Rotation conversion that takes a 1-D batch to any leading batch shape."""
+    lead = arr.shape[: arr.ndim - tail]
+    flat = arr.reshape((-1,) + arr.shape[arr.ndim - tail :])
+    out = fn(flat)
+    return out.reshape(lead + out.shape[1:])
+
+
+def exp(x: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``exp(x^)`` of axis-angle vectors ``(..., 3)`` (Rodrigues)."""
+    x = np.asarray(x, dtype=np.float64)
+    return _batched(lambda f: Rotation.from_rotvec(f).as_matrix(), x, 1)
+
+
+def log(R: np.ndarray) -> np.ndarray:
+    """Axis-angle vectors ``log(R)^∨`` with ``θ ∈ [0, π]``.
+
+    Goes through the quaternion (scipy), which is accurate both as θ → 0 and as θ → π,
+    where the textbook formula ``θ/(2 sinθ)·(R − Rᵀ)`` loses all precision.
+    """
+    R = np.asarray(R, dtype=np.float64)
+    return _batched(lambda f: Rotation.from_matrix(f).as_rotvec(), R, 2)
+
+
+def angle(R: np.ndarray) -> np.ndarray:
+    """Geodesic rotation angle θ ∈ [0, π] of ``(..., 3, 3)`` rotations."""
+    return np.linalg.norm(log(R), axis=-1)
+
+
+def from_quaternion(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices from quaternions in g2o order ``(qx, qy, qz, qw)``, normalised first.
+
+    Raises :class:`GeometryError` for a quaternion of (near) zero norm or non-finite entries.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    norms = np.linalg.norm(q, axis=-1)
+    if not np.all(np.isfinite(q)):
+        raise GeometryError("quaternion has a non-finite entry")
+    if np.any(norms < MIN_QUATERNION_NORM):
+        raise GeometryError(f"quaternion norm {float(np.min(norms)):.3g} is too close to zero to normalise")
+    q = q / norms[..., None]
+    return _batched(lambda f: Rotation.from_quat(f).as_matrix(), q, 1)
+
+
+def to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Quaternions ``(qx, qy, qz, qw)`` with ``qw ≥ 0`` of ``(..., 3, 3)`` rotations."""
+    R = np.asarray(R, dtype=np.float64)
+    q = _batched(lambda f: Rotation.from_matrix(f).as_quat(), R, 2)
+    return np.where(q[..., 3:4] < 0.0, -q, q)
+
+
+def project(M: np.ndarray) -> np.ndarray:
+    """Nearest rotation (Frobenius norm) to each ``(..., 3, 3)`` matrix: SVD with det fixed."""
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=np.float64))
+    d = np.sign(np.linalg.det(U @ Vt))
+    d = np.where(d == 0.0, 1.0, d)
+    U = U.copy()
+    U[..., :, 2] *= d[..., None]
+    return U @ Vt
+
+
+def rotation_error(R: np.ndarray) -> np.ndarray:
+    """How far each matrix is from SO(3): ``max(‖RᵀR − I‖_max, |det R − 1|)``."""
+    R = np.asarray(R, dtype=np.float64)
+    orth = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+    return np.maximum(orth, np.abs(np.linalg.det(R) - 1.0))
+
+
+def check_rotation(R: np.ndarray, what: str = "matrix", tol: float = 1e-6) -> np.ndarray:
+    """Return ``R`` as float64 if every matrix is a rotation within ``tol``, else raise."""
+    R = np.asarray(R, dtype=np.float64)
+    if R.shape[-2:] != (3, 3):
+        raise GeometryError(f"{what} has shape {R.shape}, expected (..., 3, 3)")
+    if not np.all(np.isfinite(R)):
+        raise GeometryError(f"{what} has a non-finite entry")
+    err = rotation_error(R)
+    if np.any(err > tol):
+        raise GeometryError(f"{what} is not a rotation (orthonormality/det error {float(np.max(err)):.3g})")
+    return R
+
+
+def interaction_matrix(x: np.ndarray) -> np.ndarray:
+    """Interaction matrix ``L_x`` of the consensus paper's eq. (2), corrected.
+
+    With body-frame angular velocity (``Ṙ = R ω^``, ``R = exp(x^)``), the axis-angle vector
+    evolves as ``ẋ = L_x ω`` where ``L_x`` is the inverse right Jacobian of SO(3)::
+
+        L_x = I + (θ/2)·u^ + (1 − (θ/2)·cot(θ/2))·u^²
+            = I + (θ/2)·u^ + (1 − (θ/4)·sinθ / sin²(θ/2))·u^².
+
+    Eq. (2) as printed reads ``1 − (1/4)·sinθ/sin²(θ/2)`` in the last coefficient, which
+    lacks the factor θ: it tends to −∞ as θ → 0 instead of to 0, so ``L_x → I`` fails.
+    In terms of ``x^`` the last coefficient is ``c(θ)/θ²`` with
+    ``c(θ)/θ² = 1/12 + θ²/720 + O(θ⁴)`` used below ``SMALL_ANGLE``.  ``L_x`` is singular
+    at θ = 2π (the paper's 𝕊₂π); callers keep θ < 2π.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    theta = np.linalg.norm(x, axis=-1)
+    small = theta < SMALL_ANGLE
+    safe = np.where(small, 1.0, theta)
+    half = 0.5 * safe
+    coeff_big = (1.0 - half * np.cos(half) / np.sin(half)) / safe**2
+    coeff_small = 1.0 / 12.0 + theta**2 / 720.0
+    coeff = np.where(small, coeff_small, coeff_big)
+    X = hat(x)
+    return np.eye(3) + 0.5 * X + coeff[..., None, None] * (X @ X)
+
+
+def beta(norm_delta: np.ndarray) -> np.ndarray:
+    """β(‖δ‖) of the Gauss–Newton paper's eq. (8), for ‖δ‖ ≤ 1.
+
+    ``(1 − √(1 − ‖δ‖²))/‖δ‖²`` cancels catastrophically as ‖δ‖ → 0; the equal form
+    ``1/(1 + √(1 − ‖δ‖²))`` is exact there (β(0) = 1/2) and at ‖δ‖ = 1 (β = 1).
+    """
+    d2 = np.clip(np.asarray(norm_delta, dtype=np.float64) ** 2, 0.0, 1.0)
+    return 1.0 / (1.0 + np.sqrt(1.0 - d2))
+
+
+def project_delta(delta: np.ndarray) -> np.ndarray:
+    """Project δ vectors with ‖δ‖ > 1 onto the unit sphere (Algorithm 1, line 9)."""
+    delta = np.asarray(delta, dtype=np.float64)
+    norms = np.linalg.norm(delta, axis=-1, keepdims=True)
+    return np.where(norms > 1.0, delta / np.where(norms > 1.0, norms, 1.0), delta)
+
+
+def retraction(delta: np.ndarray) -> np.ndarray:
+    """Ψ(δ) = I + δ^ + β(‖δ‖)·δ^² of eqs. (7)/(15), after the ‖δ‖ ≤ 1 projection.
+
+    Ψ(δ) is the rotation about δ/‖δ‖ by θ = arcsin‖δ‖ ∈ [0, π/2], so ``s(Ψ(δ)) = δ``.
+    """
+    delta = project_delta(delta)
+    D = hat(delta)
+    b = beta(np.linalg.norm(delta, axis=-1))
+    return np.eye(3) + D + b[..., None, None] * (D @ D)
+
+
+def random_rotations(rng: np.random.Generator, size: int | tuple[int, ...] = ()) -> np.ndarray:
+    """Rotations drawn uniformly (Haar measure) on SO(3), as in the consensus paper's §VI."""
+    shape = (size,) if isinstance(size, int) else tuple(size)
+    count = int(np.prod(shape)) if shape else 1
+    mats = Rotation.random(count, random_state=rng).as_matrix()
+    return mats.reshape(shape + (3, 3))
+
+
+def isotropic_noise(rng: np.random.Generator, std: float, size: int | tuple[int, ...] = ()) -> np.ndarray:
+    """Isotropic random rotations ``exp(ε^)`` with ``ε ~ N(0, std²·I₃)`` (std in radians).
+
+    This is the wrapped-normal approximation of the isotropic Langevin distribution both
+    papers use: its covariance in the tangent space is ``std²·I₃`` (the consensus paper
+    quotes ``10·I deg²``, i.e. ``std = √10°``), the RMS rotation angle is ``√3·std``, and
+    for the concentrations of interest (std ≲ 20°) it is indistinguishable from Langevin.
+    """
+    shape = (size,) if isinstance(size, int) else tuple(size)
+    eps = rng.normal(0.0, std, size=shape + (3,))
+    return exp(eps)

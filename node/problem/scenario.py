@@ -1,0 +1,282 @@
+"""Scenario documents: one JSON file that fully describes a distributed experiment.
+
+Schema ``swarmpose-scenario/1`` (README, "Scenario files")::
+
+    {"format": "swarmpose-scenario/1", "name": str, "seed": int, "dimension": 3 | 2,
+     "poses": n,
+     "owner": [a_0, ..., a_{n-1}] | null,    # agent estimating each pose; null: pose k is agent k
+     "edges": [[i, j], ...],                 # undirected, i < j, each pair once
+     "measurements": [{"from": i, "to": j, "t": [..], "R": [[..]],
+                       "kappa": w, "tau": w, "derived": bool}, ...],
+     "truth":   [{"t": [..], "R": [[..]]}, ...] | null,
+     "initial": [{"t": [..], "x": [..]}, ...],   # x: axis-angle (3-D) or [yaw] (2-D)
+     "noise": {...}, "parameters": {...}}
+
+Measurements are directed and raw (noisy): ``from``'s measurement of ``to``.  Every edge is
+measured in both directions (at least once each); ``kappa``/``tau`` (default 1) are the
+SE-Sync weights; ``derived: true`` marks a measurement that is the exact inverse of the
+opposite one (made by ``scenario from-g2o`` where a file measures one direction only), so
+cost functions can count each original measurement once.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import GeometryError, InputError, SwarmposeError
+from swarmpose.problem.graph import PoseGraph, check_connected
+
+FORMAT = "swarmpose-scenario/1"
+
+
+@dataclass
+class Scenario:
+    """In-memory scenario; arrays are float64, ids are pose indices ``0..n-1``."""
+
+    name: str
+    seed: int
+    dimension: int
+    measurements: PoseGraph
+    edges: np.ndarray
+    initial_t: np.ndarray
+    initial_x: np.ndarray
+    owner: np.ndarray | None = None
+    truth_t: np.ndarray | None = None
+    truth_R: np.ndarray | None = None
+    derived: np.ndarray | None = None
+    noise: dict[str, Any] = field(default_factory=dict)
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        """Number of poses."""
+        return self.measurements.n
+
+    @property
+    def rotation_dim(self) -> int:
+        """Length of a rotation vector: 3 in 3-D, 1 (yaw) in 2-D."""
+        return 3 if self.dimension == 3 else 1
+
+    def agent_of(self, pose: int) -> int:
+        """The agent that estimates ``pose``."""
+        return pose if self.owner is None else int(self.owner[pose])
+
+    def agents(self) -> list[int]:
+        """Sorted agent ids."""
+        return list(range(self.n)) if self.owner is None else sorted(set(self.owner.tolist()))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON document (plain lists, exact float reprs)."""
+        g = self.measurements
+        meas = []
+        for k in range(g.m):
+            entry: dict[str, Any] = {"from": int(g.i[k]), "to": int(g.j[k]), "t": g.t[k].tolist(), "R": g.R[k].tolist()}
+            if g.kappa[k] != 1.0 or g.tau[k] != 1.0:
+                entry["kappa"], entry["tau"] = float(g.kappa[k]), float(g.tau[k])
+            if self.derived is not None and self.derived[k]:
+                entry["derived"] = True
+            meas.append(entry)
+        truth = None
+        if self.truth_t is not None and self.truth_R is not None:
+            truth = [{"t": self.truth_t[k].tolist(), "R": self.truth_R[k].tolist()} for k in range(self.n)]
+        return {
+            "format": FORMAT,
+            "name": self.name,
+            "seed": int(self.seed),
+            "dimension": self.dimension,
+            "poses": self.n,
+            "owner": None if self.owner is None else self.owner.tolist(),
+            "edges": self.edges.tolist(),
+            "measurements": meas,
+            "truth": truth,
+            "initial": [{"t": self.initial_t[k].tolist(), "x": self.initial_x[k].tolist()} for k in range(self.n)],
+            "noise": self.noise,
+            "parameters": self.parameters,
+        }
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write ``scenario`` as JSON (compact, one measurement per line for diffs)."""
+    doc = scenario.to_dict()
+    Path(path).write_text(json.dumps(doc, separators=(",", ":")) + "\n")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; errors name the file and the offending field."""
+    path = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise InputError(path, None, "not a text file") from None
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    return scenario_from_dict(doc, path)
+
+
+class _Fields:
+    """Typed access to a JSON document that raises :class:`InputError` naming the field."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def fail(self, where: str, what: str) -> InputError:
+        return InputError(self.path, None, f"{where}: {what}")
+
+    def integer(self, value: Any, where: str, low: int | None = None, high: int | None = None) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(where, f"expected an integer, got {type(value).__name__}")
+        if (low is not None and value < low) or (high is not None and value > high):
+            allowed = f"[{low}, {high}]" if low is not None and high is not None else (
+                f"(must be ≥ {low})" if low is not None else f"(must be ≤ {high})")
+            raise self.fail(where, f"{value} is out of range {allowed}")
+        return value
+
+    def array(self, value: Any, where: str, shape: tuple[int, ...]) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise self.fail(where, f"expected numbers of shape {shape}") from None
+        if arr.shape != shape:
+            raise self.fail(where, f"has shape {arr.shape}, expected {shape}")
+        if not np.all(np.isfinite(arr)):
+            raise self.fail(where, "has a NaN or infinite entry")
+        return arr
+
+    def rotation(self, value: Any, where: str, d: int) -> np.ndarray:
+        R = self.array(value, where, (d, d))
+        try:
+            (so3 if d == 3 else so2).check_rotation(R, "matrix")
+        except GeometryError as exc:
+            raise self.fail(where, str(exc)) from None
+        return R
+
+    def listing(self, doc: dict[str, Any], key: str, length: int | None = None) -> list[Any]:
+        value = doc.get(key)
+        if not isinstance(value, list):
+            raise self.fail(key, f"expected a list, got {type(value).__name__}")
+        if length is not None and len(value) != length:
+            raise self.fail(key, f"has {len(value)} entries, expected {length}")
+        return value
+
+
+def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario document and build a :class:`Scenario`."""
+    f = _Fields(path)
+    if not isinstance(doc, dict):
+        raise f.fail("document", "expected a JSON object")
+    if doc.get("format") != FORMAT:
+        raise f.fail("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
+    d = f.integer(doc.get("dimension"), "dimension", 2, 3)
+    n = f.integer(doc.get("poses"), "poses", 1)
+    rd = 3 if d == 3 else 1
+    name = doc.get("name", "")
+    if not isinstance(name, str):
+        raise f.fail("name", "expected a string")
+    seed = f.integer(doc.get("seed", 0), "seed")
+
+    raw_edges = f.listing(doc, "edges")
+    edges = np.zeros((len(raw_edges), 2), dtype=np.int64)
+    for k, e in enumerate(raw_edges):
+        if not isinstance(e, list) or len(e) != 2:
+            raise f.fail(f"edges[{k}]", "expected [i, j]")
+        a = f.integer(e[0], f"edges[{k}][0]", 0, n - 1)
+        b = f.integer(e[1], f"edges[{k}][1]", 0, n - 1)
+        if a >= b:
+            raise f.fail(f"edges[{k}]", f"expected i < j, got [{a}, {b}]")
+        edges[k] = (a, b)
+    if len({(int(a), int(b)) for a, b in edges}) != len(edges):
+        raise f.fail("edges", "lists a pair twice")
+    edge_set = {(int(a), int(b)) for a, b in edges}
+
+    raw_meas = f.listing(doc, "measurements")
+    m = len(raw_meas)
+    mi = np.zeros(m, dtype=np.int64)
+    mj = np.zeros(m, dtype=np.int64)
+    mt = np.zeros((m, d))
+    mR = np.zeros((m, d, d))
+    kappa = np.ones(m)
+    tau = np.ones(m)
+    derived = np.zeros(m, dtype=bool)
+    for k, entry in enumerate(raw_meas):
+        where = f"measurements[{k}]"
+        if not isinstance(entry, dict):
+            raise f.fail(where, "expected an object")
+        a = f.integer(entry.get("from"), f"{where}.from", 0, n - 1)
+        b = f.integer(entry.get("to"), f"{where}.to", 0, n - 1)
+        if (min(a, b), max(a, b)) not in edge_set:
+            raise f.fail(where, f"measures {a}->{b}, which is not an edge")
+        mi[k], mj[k] = a, b
+        mt[k] = f.array(entry.get("t"), f"{where}.t", (d,))
+        mR[k] = f.rotation(entry.get("R"), f"{where}.R", d)
+        for key, target in (("kappa", kappa), ("tau", tau)):
+            if key in entry:
+                w = f.array(entry[key], f"{where}.{key}", ())
+                if w <= 0:
+                    raise f.fail(f"{where}.{key}", "must be positive")
+                target[k] = float(w)
+        derived[k] = bool(entry.get("derived", False))
+    measured = set(zip(mi.tolist(), mj.tolist()))
+    for a, b in edge_set:
+        for u, v in ((a, b), (b, a)):
+            if (u, v) not in measured:
+                raise f.fail("measurements", f"edge [{a}, {b}] has no measurement from {u} to {v}")
+
+    initial = f.listing(doc, "initial", n)
+    it = np.zeros((n, d))
+    ix = np.zeros((n, rd))
+    for k, entry in enumerate(initial):
+        if not isinstance(entry, dict):
+            raise f.fail(f"initial[{k}]", "expected an object")
+        it[k] = f.array(entry.get("t"), f"initial[{k}].t", (d,))
+        ix[k] = f.array(entry.get("x"), f"initial[{k}].x", (rd,))
+
+    truth_t = truth_R = None
+    if doc.get("truth") is not None:
+        truth = f.listing(doc, "truth", n)
+        truth_t = np.zeros((n, d))
+        truth_R = np.zeros((n, d, d))
+        for k, entry in enumerate(truth):
+            if not isinstance(entry, dict):
+                raise f.fail(f"truth[{k}]", "expected an object")
+            truth_t[k] = f.array(entry.get("t"), f"truth[{k}].t", (d,))
+            truth_R[k] = f.rotation(entry.get("R"), f"truth[{k}].R", d)
+
+    owner = None
+    if doc.get("owner") is not None:
+        raw_owner = f.listing(doc, "owner", n)
+        owner = np.array([f.integer(a, f"owner[{k}]", 0) for k, a in enumerate(raw_owner)], dtype=np.int64)
+
+    for key in ("noise", "parameters"):
+        if not isinstance(doc.get(key, {}), dict):
+            raise f.fail(key, "expected an object")
+
+    graph = PoseGraph(dimension=d, n=n, i=mi, j=mj, t=mt, R=mR, kappa=kappa, tau=tau)
+    try:
+        check_connected(n, edges[:, 0], edges[:, 1])
+    except SwarmposeError as exc:
+        raise f.fail("edges", str(exc)) from None
+    return Scenario(
+        name=name,
+        seed=seed,
+        dimension=d,
+        measurements=graph,
+        edges=edges,
+        initial_t=it,
+        initial_x=ix,
+        owner=owner,
+        truth_t=truth_t,
+        truth_R=truth_R,
+        derived=derived if derived.any() else None,
+        noise=dict(doc.get("noise", {})),
+        parameters=dict(doc.get("parameters", {})),
+    )

@@ -1,0 +1,303 @@
+"""``swarmpose agent``: one OS process per agent, a Zenoh client of a router.
+
+Lifecycle: open one session; declare the liveliness token ``swarmpose/<ns>/alive/<id>``,
+the ``meas`` and ``status`` queryables, one subscriber per neighbour's ``state``, and one
+queryable per neighbour's ``state`` key that serves the last state this agent accepted
+from that neighbour; take up the estimate again if a neighbour still holds this agent's
+last state (a restart); run the start-up round (query every neighbour's ``meas`` until
+all have answered); then loop at the agent's own rate, each step using the latest state
+received from each neighbour — no barrier, no global clock — and publish the estimate.
+SIGINT/SIGTERM (or the parent's exit with ``--watch-parent``) undeclare everything and
+close the session.
+
+Why a restarted agent resumes from what its neighbours hold: they are exactly the values
+the rest of the team is using for it, so resuming injects no disturbance (restarting from
+the scenario's initial estimate would, and in ``translation`` mode would move the mean and
+so the Theorem 3 point); the neighbours are the only processes sure to have them (an
+observer is optional), and the query rides on the agent's own ``state`` key, so the key
+space does not grow.  The newest valid copy (by stamp) wins.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from swarmpose.runtime import wire, zconfig
+from swarmpose.errors import SwarmposeError
+from swarmpose.runtime.estimator import Estimator
+from swarmpose.runtime.faults import Pause, ReceiveFaults
+from swarmpose.runtime.security import Security
+from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.runtime.telemetry import Telemetry
+
+HANDSHAKE_RETRY_S = 0.25
+# An agent with no news republishes its state this often (late joiners, observers).
+HEARTBEAT_S = 0.2
+# A lock-step estimator's messages are delivered reliably (the publisher blocks, it never drops),
+# so its heartbeat only covers neighbours that subscribed late; its messages can be megabytes.
+LOCKSTEP_HEARTBEAT_S = 1.0
+# With --rate 0, an agent with no news sleeps until a state arrives, but looks again after
+# NEWS_WAIT_S (stop requests, heartbeat) — or IDLE_WAIT_S while injected delays hold states back.
+IDLE_WAIT_S = 0.0005
+NEWS_WAIT_S = 0.05
+RESUME_QUERY_TIMEOUT_S = 1.0
+INTERVAL_SMOOTHING = 0.9
+# Neighbour values up to this many of the agent's own step intervals old count as fresh.
+FRESH_INTERVALS = 2.0
+
+
+def delay_damping(latest: dict[int, Any], interval_s: float) -> float:
+    """Step scale in (0, 1] that keeps ``ε × staleness`` bounded when neighbour values are old.
+
+    With values τ seconds old an agent taking steps every ``interval_s`` applies about
+    τ/interval_s steps on the same stale information; delayed consensus is stable when
+    ``ε·τ`` stays small, and the rotation law, whose interaction matrix turns the update
+    direction by up to θ/2, is the first to oscillate.  So the step is scaled by
+    ``FRESH_INTERVALS·interval_s / τ`` once τ exceeds that (no change for fresh values).  τ is
+    measured with the senders' stamps: it assumes clocks synchronised to well below the
+    delay (NTP); a clock ahead of ours only weakens the damping back to the plain law.
+    """
+    age = time.time() - min(s.stamp for s in latest.values())
+    fresh = FRESH_INTERVALS * interval_s
+    return 1.0 if age <= fresh else fresh / age
+
+
+@dataclass
+class AgentOptions:
+    """Run-time options of an agent process (the CLI flags)."""
+
+    namespace: str = "default"
+    connect: list[str] = field(default_factory=list)
+    config_file: str | None = None
+    rate_hz: float = 100.0
+    lease_ms: int = zconfig.DEFAULT_LEASE_MS
+    handshake_timeout_s: float = 30.0
+    security: Security | None = None
+    stale_after_s: float = 1.0
+    faults: ReceiveFaults = field(default_factory=ReceiveFaults)
+    pause: Pause | None = None
+    telemetry_dir: str | None = None
+    resume: bool = True
+
+
+class Agent:
+    """One agent: transport, handshake and the asynchronous update loop around an estimator."""
+
+    def __init__(self, estimator: Estimator, options: AgentOptions) -> None:
+        self.estimator = estimator
+        self.options = options
+        self.prefix = zconfig.namespace_prefix(options.namespace)
+        self.me = estimator.agent
+        self.neighbours = list(estimator.neighbours)
+        self.incarnation = secrets.randbits(31)
+        self.table = NeighbourTable(self.neighbours, estimator.decode_state)
+        self.iteration = 0
+        self.phase = "handshake"
+        self.resumed_from: int | None = None
+        self.stop = threading.Event()
+        self._news = threading.Event()  # set when a neighbour's state is accepted
+        self._rate = 0.0
+        self._meas_payload = estimator.meas_payload()
+
+    # -- Zenoh callbacks ----------------------------------------------------------------
+    def _on_state(self, j: int, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        if self.options.faults.admit(j, payload) and self.table.offer(j, payload):
+            self._news.set()
+
+    def _on_meas_query(self, query: zenoh.Query) -> None:
+        query.reply(f"{self.prefix}/agent/{self.me}/meas", self._meas_payload)
+
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        query.reply(f"{self.prefix}/agent/{self.me}/status", wire.encode_status(self.status()))
+
+    def _on_estimate_query(self, query: zenoh.Query) -> None:
+        payload = self.estimator.estimate_payload()
+        if payload is not None:
+            query.reply(f"{self.prefix}/agent/{self.me}/estimate", payload)
+
+    def _on_held_state_query(self, j: int, query: zenoh.Query) -> None:
+        payload = self.table.held_payload(j)
+        if payload is not None:
+            query.reply(f"{self.prefix}/agent/{j}/state", payload)
+
+    def status(self) -> dict:
+        """What ``status`` serves: iteration, rate, neighbours heard and stale, counters."""
+        counters = self.table.counters()
+        counters["injected_loss"] = self.options.faults.injected_drops
+        return {
+            "id": self.me,
+            "inc": self.incarnation,
+            "phase": self.phase,
+            "k": self.iteration,
+            "rate_hz": self._rate,
+            "neighbours": self.neighbours,
+            "heard": self.table.heard_within(self.options.stale_after_s),
+            "stale": self.table.stale(self.options.stale_after_s),
+            "residual": float(self.estimator.residual()) if self.phase == "running" else None,
+            "resumed_from": self.resumed_from,
+            "counters": counters,
+            "pid": os.getpid(),
+        }
+
+    # -- start-up -------------------------------------------------------------------------
+    def resume(self, session: zenoh.Session) -> None:
+        """Take up the last state a neighbour still holds for this agent, if any."""
+        best = None
+        for reply in session.get(f"{self.prefix}/agent/{self.me}/state", timeout=RESUME_QUERY_TIMEOUT_S):
+            if reply.ok is None:
+                continue
+            msg = self.estimator.decode_state(reply.ok.payload.to_bytes(), self.me)
+            if isinstance(msg, wire.Rejected):
+                self.table.count_drop(f"resume_{msg.reason}")
+            elif best is None or msg.stamp > best.stamp:
+                best = msg
+        if best is not None:
+            self.estimator.resume(best)
+            self.iteration = best.k
+            self.resumed_from = best.k
+
+    def handshake(self, session: zenoh.Session, publish: Callable[[], None]) -> bool:
+        """Query every neighbour's raw measurements until all have answered (any start order)."""
+        pending = set(self.neighbours) if self.estimator.handshake else set()
+        answers: dict[int, wire.MeasurementSet] = {}
+        deadline = time.monotonic() + self.options.handshake_timeout_s
+        while pending and not self.stop.is_set():
+            # Ask every silent neighbour at once; each reply handler is drained afterwards.
+            queries = {j: session.get(f"{self.prefix}/agent/{j}/meas", timeout=1.0) for j in sorted(pending)}
+            for j, replies in queries.items():
+                for reply in replies:
+                    if reply.ok is None:
+                        continue
+                    msg = wire.decode_measurements(reply.ok.payload.to_bytes(), j)
+                    if isinstance(msg, wire.Rejected):
+                        self.table.count_drop(f"meas_{msg.reason}")
+                    else:
+                        answers[j] = msg
+            pending -= answers.keys()
+            publish()
+            if pending and time.monotonic() > deadline:
+                raise SwarmposeError(
+                    f"agent {self.me}: neighbours {sorted(pending)} did not answer the start-up round "
+                    f"within {self.options.handshake_timeout_s:g} s")
+            if pending:
+                self.stop.wait(HANDSHAKE_RETRY_S)
+        if pending:
+            return False
+        self.estimator.start(answers)
+        return True
+
+    # -- main loop ------------------------------------------------------------------------
+    def run(self) -> int:
+        """Open the session and run until stopped; returns the exit code."""
+        conf = zconfig.client_config(self.options.connect, self.options.config_file, self.options.lease_ms,
+                                     security=self.options.security)
+        telemetry = (Telemetry(self.options.telemetry_dir, self.me, self.incarnation)
+                     if self.options.telemetry_dir else None)
+        with zconfig.open_session(conf, f"agent {self.me}") as session:
+            nbrs = self.neighbours
+            token = session.liveliness().declare_token(f"{self.prefix}/alive/{self.me}")
+            entities = [
+                session.declare_queryable(f"{self.prefix}/agent/{self.me}/meas", self._on_meas_query),
+                session.declare_queryable(f"{self.prefix}/agent/{self.me}/status", self._on_status_query),
+                session.declare_queryable(f"{self.prefix}/agent/{self.me}/estimate", self._on_estimate_query),
+                *(session.declare_subscriber(f"{self.prefix}/agent/{j}/state",
+                                             lambda sample, j=j: self._on_state(j, sample)) for j in nbrs),
+                *(session.declare_queryable(f"{self.prefix}/agent/{j}/state",
+                                            lambda query, j=j: self._on_held_state_query(j, query)) for j in nbrs),
+            ]
+            # A lock-step estimator cannot skip a message: block rather than drop when the link is busy.
+            congestion = zenoh.CongestionControl.BLOCK if self.estimator.lockstep else zenoh.CongestionControl.DROP
+            publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True,
+                                                  congestion_control=congestion)
+
+            def publish() -> None:
+                publisher.put(self.estimator.state_payload(self.incarnation, self.iteration, time.time()))
+
+            try:
+                if self.options.resume:
+                    self.resume(session)
+                if self.handshake(session, publish) and not self.stop.is_set():
+                    self.phase = "running"
+                    self._loop(publish, telemetry)
+            finally:
+                token.undeclare()
+                publisher.undeclare()
+                for entity in entities:
+                    entity.undeclare()
+                if telemetry is not None:
+                    telemetry.close()
+        return 0
+
+    def _loop(self, publish: Callable[[], None], telemetry: Telemetry | None) -> None:
+        """Update at most at the agent's rate, and only when a neighbour has sent something new.
+
+        Re-applying the same neighbour values would only replay the last step's information
+        (and burn CPU that a 2-core team needs for delivering messages), so a tick without
+        news is skipped; the state is then republished at ``HEARTBEAT_S`` (``LOCKSTEP_HEARTBEAT_S``)
+        for late joiners.
+        """
+        opts = self.options
+        period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
+        heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
+        neighbours = set(self.neighbours)
+        next_tick = last_publish = time.monotonic()
+        window_start, window_count = next_tick, 0
+        used_version = -1
+        paused = False
+        interval = period or IDLE_WAIT_S
+        last_step = time.perf_counter()
+        while not self.stop.is_set():
+            for j, payload in opts.faults.due():
+                self.table.offer(j, payload)
+            if opts.pause is not None and not paused and self.iteration >= opts.pause.after:
+                paused = True
+                self.phase = "paused"
+                if self.stop.wait(opts.pause.seconds):
+                    break
+                self.phase = "running"
+                next_tick = time.monotonic()
+            self._news.clear()
+            version, latest = self.table.snapshot()
+            stepped = version != used_version and neighbours <= latest.keys()
+            if stepped:
+                started = time.perf_counter()
+                changed = self.estimator.step(latest, delay_damping(latest, interval))
+                interval = INTERVAL_SMOOTHING * interval + (1 - INTERVAL_SMOOTHING) * (started - last_step)
+                last_step = started
+                used_version = version
+                self.iteration += 1
+                window_count += 1
+                if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
+                    publish()
+                    last_publish = time.monotonic()
+                if telemetry is not None:
+                    telemetry.row(self.iteration, time.perf_counter() - started, self.table.counters(),
+                                  opts.faults.injected_drops, len(self.table.heard_within(opts.stale_after_s)),
+                                  len(self.table.stale(opts.stale_after_s)), self.estimator.residual())
+            now = time.monotonic()
+            if now - last_publish >= heartbeat:
+                publish()
+                last_publish = now
+            if now - window_start >= 1.0:
+                self._rate = window_count / (now - window_start)
+                window_start, window_count = now, 0
+            next_tick += period
+            delay = next_tick - now
+            if delay > 0:
+                self.stop.wait(delay)
+            elif not stepped:
+                next_tick = now
+                # nothing new: sleep until a neighbour's state arrives (held-back faulty deliveries
+                # are released by this loop, so then look again soon)
+                self._news.wait(IDLE_WAIT_S if opts.faults.delaying else NEWS_WAIT_S)
+            else:
+                next_tick = now

@@ -1,0 +1,55 @@
+"""The interface between the agent's transport loop and a distributed estimator.
+
+The agent process (``swarmpose.runtime.agent``) owns the network: it runs the start-up round, keeps
+the latest state of every neighbour (validated, replays dropped) and publishes.  An
+estimator owns the maths and its message format, so another estimator plugs in without
+touching the transport.  Every state message type has ``inc``, ``k`` and ``stamp``
+(incarnation, iteration, sender's clock), which the transport's replay rule uses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+from swarmpose.runtime.wire import MeasurementSet, Rejected
+
+
+class Estimator(Protocol):
+    """A distributed estimator run by one agent."""
+
+    agent: int
+    neighbours: list[int]
+    handshake: bool  # whether start() needs the neighbours' ``meas`` replies
+    # whether the estimator runs in lock-step stages (two-level): every stage waits for the
+    # neighbours' messages, so the transport must not drop them under load (Zenoh's default)
+    lockstep: bool
+
+    def decode_state(self, payload: bytes, key_id: int) -> Any | Rejected:
+        """Validate a neighbour's (or, when resuming, its own) state payload."""
+
+    def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
+        """The state message to publish now."""
+
+    def meas_payload(self) -> bytes:
+        """What the ``meas`` queryable serves: the agent's raw measurements and settings."""
+
+    def estimate_payload(self) -> bytes | None:
+        """What the ``estimate`` queryable serves (all own poses), or None when the state has them."""
+
+    def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
+        """Prepare the update law (with the neighbours' measurements when ``handshake``)."""
+
+    def resume(self, own_state: Any) -> None:
+        """Take up a previously published state of this agent (a restart, before start())."""
+
+    def step(self, latest: Mapping[int, Any], scale: float = 1.0) -> bool | None:
+        """One asynchronous update with the latest state received from every neighbour.
+
+        ``scale`` ∈ (0, 1] shrinks the step when the neighbour values are old (delays).  False
+        means the update produced nothing new to send (the transport then only re-sends its last
+        message at the heartbeat); None or True, publish now.
+        """
+
+    def residual(self) -> float:
+        """Size of the last update (zero at an equilibrium)."""

@@ -1,0 +1,93 @@
+"""An agent's view of its neighbours: latest accepted states, staleness, receive counters.
+
+Everything received on a neighbour's ``state`` key goes through :meth:`NeighbourTable.offer`
+on Zenoh's threads.  A message is accepted only if it decodes and validates
+(:mod:`swarmpose.runtime.wire`), comes from a neighbour, and is not older than the last accepted one:
+the same or a higher iteration of the same incarnation (a neighbour republishes its
+iteration while it waits), or a new incarnation stamped later (a restarted neighbour).
+Anything else is dropped and counted by reason; an accepted message replaces the
+neighbour's entry and nothing else, so a rejected one never touches the estimate.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any
+
+from swarmpose.runtime import wire
+
+# A state decoder: (payload, id from the key) -> a message with ``inc``, ``k`` and ``stamp``, or Rejected.
+Decoder = Callable[[bytes, int], Any]
+
+
+class NeighbourTable:
+    """Latest accepted state of each neighbour, with counters; safe across threads."""
+
+    def __init__(self, neighbours: list[int], decode: Decoder) -> None:
+        self._lock = threading.Lock()
+        self._decode = decode
+        self._latest: dict[int, Any] = {}
+        self._payloads: dict[int, bytes] = {}
+        self._received_at: dict[int, float] = {}
+        self.neighbours = set(neighbours)
+        self.received = 0
+        self.bytes = 0
+        self.dropped: Counter[str] = Counter()
+        self.version = 0
+
+    def offer(self, key_id: int, payload: bytes) -> bool:
+        """Validate and store one received state payload; True if it was accepted."""
+        msg = self._decode(payload, key_id)
+        with self._lock:
+            self.received += 1
+            self.bytes += len(payload)
+            if isinstance(msg, wire.Rejected):
+                self.dropped[msg.reason] += 1
+                return False
+            if key_id not in self.neighbours:
+                self.dropped["unknown_sender"] += 1
+                return False
+            last = self._latest.get(key_id)
+            if last is not None:
+                newer = msg.k >= last.k if msg.inc == last.inc else msg.stamp > last.stamp
+                if not newer:
+                    self.dropped["replay"] += 1
+                    return False
+            self._latest[key_id] = msg
+            self._payloads[key_id] = payload
+            self._received_at[key_id] = time.monotonic()
+            self.version += 1
+            return True
+
+    def count_drop(self, reason: str) -> None:
+        with self._lock:
+            self.dropped[reason] += 1
+
+    def snapshot(self) -> tuple[int, dict[int, Any]]:
+        """The number of states accepted so far and a copy of the latest ones."""
+        with self._lock:
+            return self.version, dict(self._latest)
+
+    def held_payload(self, neighbour: int) -> bytes | None:
+        """The last accepted payload of ``neighbour`` as received (served to it when it restarts)."""
+        with self._lock:
+            return self._payloads.get(neighbour)
+
+    def heard_within(self, seconds: float) -> list[int]:
+        """Neighbours whose last accepted message is younger than ``seconds``."""
+        now = time.monotonic()
+        with self._lock:
+            return sorted(j for j, t in self._received_at.items() if now - t <= seconds)
+
+    def stale(self, seconds: float) -> list[int]:
+        """Neighbours not heard from for more than ``seconds`` (their last value is still used)."""
+        now = time.monotonic()
+        with self._lock:
+            return sorted(j for j in self.neighbours if now - self._received_at.get(j, -float("inf")) > seconds)
+
+    def counters(self) -> dict:
+        with self._lock:
+            return {"received": self.received, "bytes": self.bytes, "dropped": dict(self.dropped)}

@@ -1,0 +1,242 @@
+"""``swarmpose bench solve``: the centralized solvers against GTSAM on the shared datasets.
+
+For each g2o file, in this one process: wall time (median of ``--repeat`` runs, the methods
+taking turns so that a change of machine load affects them alike) and cost f of the
+chordal initialisation, chordal + RS, and chordal + RS + PS (read excluded, everything else
+included), the iteration counts next to the paper's Table II (also with the linearisation (52)
+as printed, once), and — when gtsam is installed — GTSAM's initialisation
+(``InitializePose3.initialize`` in 3-D, ``lago.initialize`` in 2-D) + Levenberg–Marquardt with
+default parameters, each edge an isotropic noise model of precision 4κ on the rotation and 2τ on
+the translation (GTSAM then minimises approximately f; its result is evaluated in f).  Also the
+peak resident memory of each run and the time of ā (47), on every file and on a 100×100 grid
+(n = 10⁴).  Writes JSON with ``--json`` and prints a table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import resource
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmpose.geometry import so2
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.pgo.linearise import LEVER_MEASUREMENT
+from swarmpose.pgo.pipeline import solve
+from swarmpose.pgo.structure import structural_parameter
+from swarmpose.tools.formats.g2o import read_g2o
+
+# "best f measured" of ../shared/datasets/README.md (GTSAM LM from chordal, in f).
+README_BEST = {
+    "parking-garage.g2o": 1.262524,
+    "sphere_bignoise_vertex3.g2o": 2.96176e6,
+    "torus3D.g2o": 24227.05,
+    "sphere2500.g2o": 1687.006,
+    "intel.g2o": 52.3482,
+    "input_M3500_g2o.g2o": 193.862,
+}
+# Table II of the paper: name, itrRS, itrPS.
+PAPER_TABLE_II = {
+    "parking-garage.g2o": ("garage", 4, 3),
+    "sphere_bignoise_vertex3.g2o": ("sphere_a", 10, 6),
+    "torus3D.g2o": ("torus", 8, 27),
+}
+ACCURACY = 1e-6
+
+
+def default_datasets() -> Path:
+    """``../shared/datasets`` beside the repository root."""
+    return Path(__file__).resolve().parents[2].parent / "shared" / "datasets"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("solve", help="centralized solvers (chordal, RS, RS+PS) against GTSAM on g2o datasets")
+    p.add_argument("--datasets", type=Path, default=None, metavar="DIR", help="folder of .g2o files (../shared/datasets)")
+    p.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON")
+    p.add_argument("--repeat", type=int, default=3, help="timed runs per method, median reported (3)")
+    p.add_argument("--no-gtsam", action="store_true", help="skip GTSAM even when installed")
+    p.add_argument("--grid", type=int, default=100, help="side of the grid graph for the ā timing (100: n = 10⁴)")
+    p.set_defaults(func=_run)
+
+
+def _peak_reset() -> bool:
+    """Reset the kernel's peak-RSS counter of this process (Linux ≥ 4.0); False if unavailable."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def _memory_mib(field: str) -> float:
+    """``VmHWM`` (peak since the last reset) or ``VmRSS`` (now) in MiB; ru_maxrss without /proc."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _interleaved(runs: dict[str, Callable[[], Any]], repeat: int) -> dict[str, tuple[Any, float, dict[str, float]]]:
+    """Each run ``repeat`` times, round-robin (so a change of machine load hits all alike):
+    name → (last result, median wall seconds, {peak, before}: resident MiB of its first run)."""
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    results: dict[str, Any] = {}
+    memory: dict[str, dict[str, float]] = {}
+    for k in range(repeat):
+        for name, fn in runs.items():
+            if k == 0:
+                before = _memory_mib("VmRSS")
+                _peak_reset()
+            start = time.perf_counter()
+            results[name] = fn()
+            times[name].append(time.perf_counter() - start)
+            if k == 0:
+                memory[name] = {"peak": _memory_mib("VmHWM"), "before": before}
+    return {name: (results[name], statistics.median(times[name]), memory[name]) for name in runs}
+
+
+def gtsam_problem(graph: PoseGraph):
+    """The GTSAM factor graph of ``graph``: isotropic precisions 4κ (rotation), 2τ (translation)."""
+    import gtsam
+
+    G = gtsam.NonlinearFactorGraph()
+    if graph.dimension == 3:
+        for k in range(graph.m):
+            model = gtsam.noiseModel.Diagonal.Precisions(np.r_[np.full(3, 4.0 * graph.kappa[k]), np.full(3, 2.0 * graph.tau[k])])
+            G.add(gtsam.BetweenFactorPose3(int(graph.i[k]), int(graph.j[k]), gtsam.Pose3(gtsam.Rot3(graph.R[k]), graph.t[k]), model))
+        G.add(gtsam.PriorFactorPose3(0, gtsam.Pose3(), gtsam.noiseModel.Diagonal.Variances(np.full(6, 1e-6))))
+    else:
+        yaw = so2.log(graph.R)
+        for k in range(graph.m):
+            model = gtsam.noiseModel.Diagonal.Precisions(np.array([2.0 * graph.tau[k], 2.0 * graph.tau[k], 4.0 * graph.kappa[k]]))
+            G.add(gtsam.BetweenFactorPose2(int(graph.i[k]), int(graph.j[k]), gtsam.Pose2(*graph.t[k], yaw[k]), model))
+        G.add(gtsam.PriorFactorPose2(0, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Variances(np.full(3, 1e-6))))
+    return G
+
+
+def gtsam_solve(graph: PoseGraph, G) -> tuple[np.ndarray, np.ndarray, int]:
+    """GTSAM initialisation + LM (default parameters) → poses (t, R) in pose order, LM iterations."""
+    import gtsam
+
+    init = gtsam.InitializePose3.initialize(G) if graph.dimension == 3 else gtsam.lago.initialize(G)
+    optimizer = gtsam.LevenbergMarquardtOptimizer(G, init, gtsam.LevenbergMarquardtParams())
+    values = optimizer.optimize()
+    if graph.dimension == 3:
+        poses = gtsam.utilities.extractPose3(values)
+        R, t = poses[:, :9].reshape(-1, 3, 3), poses[:, 9:]
+    else:
+        poses = gtsam.utilities.extractPose2(values)
+        R, t = so2.exp(poses[:, 2]), poses[:, :2]
+    return np.ascontiguousarray(t), np.ascontiguousarray(R), int(optimizer.iterations())
+
+
+def bench_file(path: Path, repeat: int, use_gtsam: bool) -> dict[str, Any]:
+    """All figures of one dataset."""
+    start = time.perf_counter()
+    graph = read_g2o(path)
+    row: dict[str, Any] = {"file": path.name, "dimension": graph.dimension, "n": graph.n, "m": graph.m,
+                           "read_s": time.perf_counter() - start}
+    runs: dict[str, Callable[[], Any]] = {
+        method: (lambda method=method: solve(graph, method, source=str(path))) for method in ("chordal", "rs", "rs+ps")
+    }
+    if use_gtsam:
+        G = gtsam_problem(graph)
+        runs["gtsam"] = lambda: gtsam_solve(graph, G)
+    timed = _interleaved(runs, repeat)
+    for method in ("chordal", "rs", "rs+ps"):
+        solution, seconds, memory = timed[method]
+        row[method] = {"time_s": seconds, "cost": solution.cost.total, "iterations": solution.iterations,
+                       "converged": solution.converged, "stages_s": solution.time_s,
+                       "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"]}
+    eq52 = solve(graph, "rs+ps", lever=LEVER_MEASUREMENT, source=str(path))
+    row["rs+ps_eq52"] = {"time_s": eq52.time_s["total"], "cost": eq52.cost.total, "iterations": eq52.iterations,
+                         "converged": eq52.converged}
+    if path.name in PAPER_TABLE_II:
+        name, itr_rs, itr_ps = PAPER_TABLE_II[path.name]
+        row["paper_table_ii"] = {"name": name, "iterations": {"rs": itr_rs, "ps": itr_ps}}
+    cost = row["rs+ps"]["cost"]
+    best = README_BEST.get(path.name)
+    row["readme_best"] = best
+    row["meets_readme_best"] = None if best is None else bool(cost <= best * (1 + ACCURACY))
+    if use_gtsam:
+        (t, R, iterations), seconds, memory = timed["gtsam"]
+        gtsam_cost = sesync_cost(graph, t, R).total
+        row["gtsam"] = {"time_s": seconds, "cost": gtsam_cost, "iterations": iterations,
+                        "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"]}
+        row["ratio_time_rsps_over_gtsam"] = row["rs+ps"]["time_s"] / seconds
+        row["rsps_cost_le_gtsam"] = bool(cost <= gtsam_cost * (1 + ACCURACY))
+    mark = time.perf_counter()
+    structure = structural_parameter(graph)
+    row["abar"] = {"value": structure.abar, "time_s": time.perf_counter() - mark}
+    return row
+
+
+def grid_structure(side: int) -> dict[str, Any]:
+    """ā (47) of a side×side grid graph, and its time."""
+    index = np.arange(side * side).reshape(side, side)
+    i = np.concatenate([index[:, :-1].ravel(), index[:-1, :].ravel()])
+    j = np.concatenate([index[:, 1:].ravel(), index[1:, :].ravel()])
+    m = i.size
+    graph = PoseGraph(3, side * side, i, j, np.zeros((m, 3)), np.broadcast_to(np.eye(3), (m, 3, 3)).copy(),
+                      np.ones(m), np.ones(m))
+    start = time.perf_counter()
+    structure = structural_parameter(graph)
+    return {"n": graph.n, "m": m, "abar": structure.abar, "time_s": time.perf_counter() - start}
+
+
+def _memory(run: dict[str, Any]) -> str:
+    """Peak resident MiB and, in parentheses, its increase over the resident size before."""
+    return f"{run['peak_rss_mib']:.0f} (+{run['peak_rss_mib'] - run['rss_before_mib']:.0f})"
+
+
+def _table(rows: list[dict[str, Any]]) -> str:
+    """The markdown table of docs/solvers.md."""
+    columns = ("file", "n", "m", "chordal s", "RS s", "RS+PS s", "GTSAM s", "RS+PS/GTSAM", "f RS+PS", "f GTSAM",
+               "README best", "itrRS+itrPS", "with (52)", "paper", "peak MiB (+increase) RS+PS / GTSAM")
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        g = r.get("gtsam")
+        it, eq = r["rs+ps"]["iterations"], r["rs+ps_eq52"]["iterations"]
+        paper = r.get("paper_table_ii")
+        cells = [
+            r["file"], str(r["n"]), str(r["m"]),
+            f"{r['chordal']['time_s']:.3f}", f"{r['rs']['time_s']:.3f}", f"{r['rs+ps']['time_s']:.3f}",
+            f"{g['time_s']:.3f}" if g else "–",
+            f"{r['ratio_time_rsps_over_gtsam']:.2f}" if g else "–",
+            f"{r['rs+ps']['cost']:.10g}", f"{g['cost']:.10g}" if g else "–",
+            str(r["readme_best"]), f"{it['rs']}+{it['ps']}", f"{eq['rs']}+{eq['ps']}",
+            f"{paper['iterations']['rs']}+{paper['iterations']['ps']}" if paper else "–",
+            _memory(r["rs+ps"]) + "/" + (_memory(g) if g else "–"),
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    folder = args.datasets or default_datasets()
+    files = sorted(folder.glob("*.g2o")) if folder.is_dir() else []
+    if not files:
+        raise SwarmposeError(f"no .g2o files in {folder}")
+    use_gtsam = not args.no_gtsam and importlib.util.find_spec("gtsam") is not None
+    rows = [bench_file(path, max(1, args.repeat), use_gtsam) for path in files]
+    grid = grid_structure(args.grid)
+    out = {"repeat": args.repeat, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
+           "structure_grid": grid}
+    print(_table(rows))
+    print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0

@@ -1,0 +1,155 @@
+"""``swarmpose solve FILE.g2o``: the centralized reference solvers of the Gauss–Newton PGO paper.
+
+Chordal initialisation, RS (Algorithm 1) and PS (Algorithm 2) on a g2o file (EDGE_SE3:QUAT or
+EDGE_SE2), optionally the structural parameter ā; writes the optimised poses as g2o (VERTEX lines
++ the original edges) and as a TUM trajectory, and a JSON report.  See ``docs/solvers.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.pgo.cost import FULL, ISOTROPIC
+from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT
+from swarmpose.pgo.pipeline import INITS, METHODS, Solution, solve
+from swarmpose.pgo.ps import COST_THRESHOLD
+from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
+from swarmpose.pgo.structure import structural_parameter
+from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+
+
+def _non_negative(text: str) -> float:
+    value = float(text)
+    if not np.isfinite(value) or value < 0.0:
+        raise argparse.ArgumentTypeError(f"must be a finite number ≥ 0, got {text}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1, got {text}")
+    return value
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "solve",
+        help="centralized PGO of a g2o file: chordal, RS, RS+PS (Gauss–Newton PGO paper)",
+        description="Solve a pose graph with the chordal initialisation, RS (Algorithm 1) and/or PS (Algorithm 2). "
+        "Costs are f = Σ κ‖R_j − R_i R̃‖²_F + τ‖t_j − t_i − R_i t̃‖² (SE-Sync convention).",
+    )
+    p.add_argument("file", help="g2o file (EDGE_SE3:QUAT or EDGE_SE2)")
+    p.add_argument("--method", choices=METHODS, default="rs+ps", help="what to run (default: rs+ps)")
+    p.add_argument("--init", choices=INITS, default="chordal", help="start of RS/PS: chordal, or the file's VERTEX lines")
+    p.add_argument(
+        "--information", choices=(ISOTROPIC, FULL), default=ISOTROPIC,
+        help="isotropic: SE-Sync scalar weights, minimises f (default); full: the 6×6/3×3 information (Appendix A)",
+    )
+    p.add_argument("--out", metavar="SOL.g2o", help="write the solution: VERTEX lines and the original edges")
+    p.add_argument("--tum", metavar="TRAJ.txt", help="write the solution as a TUM trajectory (index tx ty tz qx qy qz qw)")
+    p.add_argument("--json", metavar="PATH", help="write the report as JSON")
+    p.add_argument(
+        "--structure", nargs="?", const="equal", choices=("equal", "weighted"),
+        help="also compute the structural parameter ā: equal weights (47, default) or κ weights (46)",
+    )
+    p.add_argument("--max-iterations", type=_positive_int, default=MAX_ITERATIONS, help="itr_max of RS and PS (100)")
+    p.add_argument("--delta-threshold", type=_non_negative, default=DELTA_THRESHOLD, help="δ_th of RS and PS (1e-7)")
+    p.add_argument("--cost-threshold", type=_non_negative, default=COST_THRESHOLD, help="cost_th of PS (1e-7)")
+    p.add_argument(
+        "--lever", choices=(LEVER_ESTIMATE, LEVER_MEASUREMENT), default=LEVER_ESTIMATE,
+        help="PS linearisation of the translation term: estimate (of eq. 10, default) or measurement (eq. 52 as printed)",
+    )
+    p.set_defaults(func=run)
+
+
+def write_tum(path: str | Path, graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> None:
+    """TUM trajectory ``index tx ty tz qx qy qz qw`` (index = vertex id; 2-D poses at z = 0)."""
+    ids = np.arange(graph.n) if graph.ids is None else graph.ids
+    if graph.dimension == 3:
+        xyz, q = t, so3.to_quaternion(R)
+    else:
+        half = 0.5 * so2.log(R)
+        xyz = np.column_stack([t, np.zeros(graph.n)])
+        q = np.column_stack([np.zeros((graph.n, 2)), np.sin(half), np.cos(half)])
+    rows = np.column_stack([xyz, q])
+    lines = [f"{ids[k]} " + " ".join(repr(float(v)) for v in rows[k]) for k in range(graph.n)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def report(graph: PoseGraph, solution: Solution, source: str, read_s: float) -> dict:
+    """The JSON report of one run."""
+    out = {
+        "file": source,
+        "method": solution.method,
+        "init": solution.init,
+        "information": solution.information,
+        "dimension": graph.dimension,
+        "n": graph.n,
+        "m": graph.m,
+        "cost": solution.cost.total,
+        "cost_rotation": solution.cost.rotation,
+        "cost_translation": solution.cost.translation,
+        "initial_cost": solution.initial_cost.total,
+        "iterations": dict(solution.iterations),
+        "time_s": {"read": read_s, **solution.time_s},
+        "converged": solution.converged,
+    }
+    if solution.information == FULL:
+        out["cost_cross"] = solution.cost.cross
+        out["cost_sesync"] = solution.sesync.total
+    return out
+
+
+def _write(path: str, writer, *args) -> None:
+    try:
+        writer(path, *args)
+    except OSError as exc:
+        raise SwarmposeError(f"cannot write {path}: {exc.strerror}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    start = time.perf_counter()
+    graph = read_g2o(args.file)
+    read_s = time.perf_counter() - start
+    solution = solve(
+        graph, args.method, args.init, args.information, args.delta_threshold, args.cost_threshold,
+        args.max_iterations, args.lever, source=args.file,
+    )
+    out = report(graph, solution, args.file, read_s)
+    name = "f" if solution.information == ISOTROPIC else "F"
+    print(f"{args.file}: {graph.dimension}-D, n={graph.n}, m={graph.m}, {solution.method} from {solution.init}")
+    print(
+        f"  {name} = {solution.cost.total:.10g} (rotation {solution.cost.rotation:.6g}, translation "
+        f"{solution.cost.translation:.6g}); start {solution.initial_cost.total:.6g}"
+        + (f"; f = {solution.sesync.total:.10g}" if solution.information == FULL else "")
+    )
+    state = "converged" if solution.converged else "stopped at itr_max"
+    print(f"  iterations: rs {solution.iterations['rs']}, ps {solution.iterations['ps']} ({state})")
+    times = out["time_s"]
+    print("  time: " + ", ".join(f"{k} {v:.3f} s" for k, v in times.items()))
+    if args.structure:
+        mark = time.perf_counter()
+        structure = structural_parameter(graph, None if args.structure == "equal" else graph.kappa)
+        seconds = time.perf_counter() - mark
+        vertex = int(structure.vertex if graph.ids is None else graph.ids[structure.vertex])
+        out["structure"] = {"abar": structure.abar, "vertex": vertex, "weights": structure.weights, "time_s": seconds}
+        label = "equal weights, (47)" if structure.weights == "equal" else "κ weights, (46)"
+        print(f"  structure: ā = {structure.abar:.6g} ({label}; at vertex {vertex}; {seconds:.3f} s)")
+    if args.out:
+        _write(args.out, write_g2o, graph, solution.t, solution.R)
+        print(f"  wrote {args.out}")
+    if args.tum:
+        _write(args.tum, write_tum, graph, solution.t, solution.R)
+        print(f"  wrote {args.tum}")
+    if args.json:
+        _write(args.json, lambda path, text: Path(path).write_text(text), json.dumps(out, indent=2) + "\n")
+    return 0

@@ -1,0 +1,282 @@
+"""Reading and writing g2o pose-graph files (SE(3) and SE(2)).
+
+Supported lines: ``VERTEX_SE3:QUAT id x y z qx qy qz qw``,
+``EDGE_SE3:QUAT i j x y z qx qy qz qw`` + 21 upper-triangular information entries
+(row-major, order ``[x y z qx qy qz]``), ``VERTEX_SE2 id x y θ``,
+``EDGE_SE2 i j dx dy dθ I11 I12 I13 I22 I23 I33``, ``FIX id ...``, ``#`` comments and
+blank lines.  Every malformed line raises :class:`InputError` ``FILE:LINE: what``.
+
+Weights follow the SE-Sync convention (``../shared/datasets/README.md``): for SE(3),
+``τ = 3 / tr(I_tt⁻¹)`` and ``κ = 3 / (2·tr(I_RR⁻¹))`` with I_tt, I_RR the translation and
+quaternion-vector diagonal blocks (cross blocks ignored); for SE(2), ``τ = 2 / tr(I_tt⁻¹)``
+and ``κ = I_θθ``.  The cost is then ``Σ κ‖R_j − R_i R̃_ij‖²_F + τ‖t_j − t_i − R_i t̃_ij‖²``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from swarmpose.geometry import so2, so3
+from swarmpose.errors import InputError
+from swarmpose.problem.graph import PoseGraph
+
+VERTEX3, EDGE3, VERTEX2, EDGE2, FIX = "VERTEX_SE3:QUAT", "EDGE_SE3:QUAT", "VERTEX_SE2", "EDGE_SE2", "FIX"
+FIELDS = {VERTEX3: 9, EDGE3: 31, VERTEX2: 5, EDGE2: 12}
+DIMENSION = {VERTEX3: 3, EDGE3: 3, VERTEX2: 2, EDGE2: 2}
+_TRIU6 = np.triu_indices(6)
+_TRIU3 = np.triu_indices(3)
+# Names of the fields after the tag, numbered from 1 in error messages (as in "has N fields").
+FIELD_NAMES = {
+    VERTEX3: ["id", "x", "y", "z", "qx", "qy", "qz", "qw"],
+    EDGE3: ["i", "j", "x", "y", "z", "qx", "qy", "qz", "qw"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU6)],
+    VERTEX2: ["id", "x", "y", "theta"],
+    EDGE2: ["i", "j", "dx", "dy", "dtheta"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU3)],
+}
+
+
+def _parse_block(path: str, linenos: list[int], rows: list[list[str]], tag: str) -> np.ndarray:
+    """Parse the numeric fields of all lines of one tag; on failure name the first bad line."""
+    try:
+        values = np.array(rows, dtype=np.float64)
+    except ValueError:
+        for lineno, row in zip(linenos, rows):
+            for field_index, token in enumerate(row):
+                try:
+                    float(token)
+                except ValueError:
+                    raise InputError(path, lineno, f"{tag} field {_field(tag, field_index)} is not a number: {token!r}") from None
+        raise  # pragma: no cover - np.array failed although every token parses
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        col = int(np.flatnonzero(bad[row])[0])
+        raise InputError(path, linenos[row], f"{tag} field {_field(tag, col)} is not finite: {rows[row][col]!r}")
+    return values
+
+
+def _field(tag: str, index: int) -> str:
+    """``'4 (y)'`` for the 0-based ``index`` of a field after the tag."""
+    return f"{index + 1} ({FIELD_NAMES[tag][index]})"
+
+
+def _integer_ids(path: str, linenos: list[int], values: np.ndarray, tag: str, what: str) -> np.ndarray:
+    ids = values.astype(np.int64)
+    bad = (ids != values) | (values < 0)
+    if bad.any():
+        bad = bad.reshape(len(values), -1)
+        k = int(np.flatnonzero(bad.any(axis=1))[0])
+        value = float(values.reshape(len(values), -1)[k][bad[k]][0])
+        raise InputError(path, linenos[k], f"{tag} {what} must be a non-negative integer, got {value:g}")
+    return ids
+
+
+def _unpack_information(flat: np.ndarray, size: int) -> np.ndarray:
+    triu = _TRIU6 if size == 6 else _TRIU3
+    info = np.zeros((flat.shape[0], size, size))
+    info[:, triu[0], triu[1]] = flat
+    info[:, triu[1], triu[0]] = flat
+    return info
+
+
+def _check_positive_definite(path: str, linenos: list[int], info: np.ndarray, tag: str) -> None:
+    eig = np.linalg.eigvalsh(info)
+    bad = eig[:, 0] <= 0.0
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(path, linenos[k], f"{tag} information matrix is not positive definite (smallest eigenvalue {eig[k, 0]:.3g})")
+
+
+def read_g2o(path: str | Path) -> PoseGraph:
+    """Read a g2o file into a :class:`PoseGraph` (poses renumbered ``0..n-1`` in id order)."""
+    path = str(path)
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InputError(path, None, f"cannot read: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise InputError(path, None, "not a text file") from None
+    groups: dict[str, tuple[list[int], list[list[str]]]] = {t: ([], []) for t in FIELDS}
+    fixed_tokens: list[tuple[int, list[str]]] = []
+    dimension: int | None = None
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        tokens = line.split()
+        tag = tokens[0]
+        if tag == FIX:
+            if len(tokens) < 2:
+                raise InputError(path, lineno, "FIX needs at least one vertex id")
+            fixed_tokens.append((lineno, tokens[1:]))
+            continue
+        if tag not in FIELDS:
+            raise InputError(path, lineno, f"unknown tag {tag!r} (supported: {', '.join(FIELDS)}, FIX)")
+        if len(tokens) != FIELDS[tag]:
+            raise InputError(path, lineno, f"{tag} has {len(tokens) - 1} fields, expected {FIELDS[tag] - 1}")
+        if dimension is None:
+            dimension = DIMENSION[tag]
+        elif DIMENSION[tag] != dimension:
+            raise InputError(path, lineno, f"{tag} mixes {DIMENSION[tag]}-D with {dimension}-D lines")
+        groups[tag][0].append(lineno)
+        groups[tag][1].append(tokens[1:])
+    if dimension is None:
+        raise InputError(path, None, "no VERTEX or EDGE lines")
+    vtag, etag = (VERTEX3, EDGE3) if dimension == 3 else (VERTEX2, EDGE2)
+    v_lines, v_rows = groups[vtag]
+    e_lines, e_rows = groups[etag]
+    if not e_rows:
+        raise InputError(path, None, f"no {etag} lines")
+
+    edges = _parse_block(path, e_lines, e_rows, etag)
+    ei = _integer_ids(path, e_lines, edges[:, 0:2], etag, "vertex id")
+    loops = ei[:, 0] == ei[:, 1]
+    if loops.any():
+        k = int(np.flatnonzero(loops)[0])
+        raise InputError(path, e_lines[k], f"{etag} is a self-loop on vertex {ei[k, 0]}")
+
+    vertex_ids = np.zeros(0, dtype=np.int64)
+    vertices = np.zeros((0, FIELDS[vtag] - 1))
+    if v_rows:
+        vertices = _parse_block(path, v_lines, v_rows, vtag)
+        vertex_ids = _integer_ids(path, v_lines, vertices[:, 0], vtag, "id")
+        order = np.argsort(vertex_ids, kind="stable")
+        dup = np.flatnonzero(np.diff(vertex_ids[order]) == 0)
+        if dup.size:
+            first = order[dup[0] + 1]
+            raise InputError(path, v_lines[first], f"duplicate vertex id {vertex_ids[first]}")
+        known = np.isin(ei, vertex_ids)
+        if not known.all():
+            k = int(np.flatnonzero(~known.all(axis=1))[0])
+            missing = ei[k][~known[k]][0]
+            raise InputError(path, e_lines[k], f"{etag} refers to undeclared vertex {missing}")
+        ids = np.sort(vertex_ids)
+    else:
+        ids = np.unique(ei)
+    index = {int(v): k for k, v in enumerate(ids)}
+    i = np.searchsorted(ids, ei[:, 0])
+    j = np.searchsorted(ids, ei[:, 1])
+
+    if dimension == 3:
+        t = edges[:, 2:5]
+        try:
+            R = so3.from_quaternion(edges[:, 5:9])
+        except Exception:
+            k = int(np.flatnonzero(np.linalg.norm(edges[:, 5:9], axis=1) < so3.MIN_QUATERNION_NORM)[0])
+            raise InputError(path, e_lines[k], f"{etag} quaternion has (near) zero norm") from None
+        info = _unpack_information(edges[:, 9:30], 6)
+        _check_positive_definite(path, e_lines, info, etag)
+        tau = 3.0 / np.trace(np.linalg.inv(info[:, :3, :3]), axis1=1, axis2=2)
+        kappa = 3.0 / (2.0 * np.trace(np.linalg.inv(info[:, 3:, 3:]), axis1=1, axis2=2))
+    else:
+        t = edges[:, 2:4]
+        R = so2.exp(edges[:, 4])
+        info = _unpack_information(edges[:, 5:11], 3)
+        _check_positive_definite(path, e_lines, info, etag)
+        tau = 2.0 / np.trace(np.linalg.inv(info[:, :2, :2]), axis1=1, axis2=2)
+        kappa = info[:, 2, 2].copy()
+
+    rotation_source = edges[:, 5:9].copy() if dimension == 3 else edges[:, 4].copy()
+    initial_t = initial_R = initial_source = None
+    if v_rows:
+        order = np.argsort(vertex_ids)
+        vs = vertices[order]
+        if dimension == 3:
+            initial_t = vs[:, 1:4]
+            try:
+                initial_R = so3.from_quaternion(vs[:, 4:8])
+            except Exception:
+                k = int(order[np.flatnonzero(np.linalg.norm(vs[:, 4:8], axis=1) < so3.MIN_QUATERNION_NORM)[0]])
+                raise InputError(path, v_lines[k], f"{vtag} quaternion has (near) zero norm") from None
+            initial_source = vs[:, 4:8].copy()
+        else:
+            initial_t = vs[:, 1:3]
+            initial_R = so2.exp(vs[:, 3])
+            initial_source = vs[:, 3].copy()
+
+    fixed: list[int] = []
+    for lineno, tokens in fixed_tokens:
+        for token in tokens:
+            if not token.isdigit():
+                raise InputError(path, lineno, f"FIX vertex id is not a non-negative integer: {token!r}")
+            if int(token) not in index:
+                raise InputError(path, lineno, f"FIX refers to unknown vertex {token}")
+            fixed.append(index[int(token)])
+
+    return PoseGraph(
+        dimension=dimension,
+        n=len(ids),
+        i=i,
+        j=j,
+        t=np.ascontiguousarray(t),
+        R=R,
+        kappa=kappa,
+        tau=tau,
+        information=info,
+        initial_t=initial_t,
+        initial_R=initial_R,
+        fixed=tuple(sorted(set(fixed))),
+        ids=None if np.array_equal(ids, np.arange(len(ids))) else ids,
+        rotation_source=rotation_source,
+        initial_rotation_source=initial_source,
+    )
+
+
+def _fmt(values: np.ndarray) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _rotation_fields(dimension: int, R: np.ndarray, source: np.ndarray | None) -> np.ndarray:
+    """Quaternions (3-D) or yaws (2-D) to write for ``R``.
+
+    A file's own values (``source``) are written back wherever they still give ``R`` bit for
+    bit, so read → write → read is exact; other rows are converted from ``R``.
+    """
+    fields = so3.to_quaternion(R) if dimension == 3 else so2.log(R)
+    if source is not None and source.shape == fields.shape:
+        again = so3.from_quaternion(source) if dimension == 3 else so2.exp(source)
+        same = (again == R).reshape(len(R), -1).all(axis=1)
+        fields = np.where(same.reshape((-1,) + (1,) * (fields.ndim - 1)), source, fields)
+    return fields
+
+
+def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R: np.ndarray | None = None) -> None:
+    """Write ``graph`` as g2o: VERTEX lines from ``(t, R)`` (default: its initial guess), then its edges.
+
+    Values are written with ``repr``, and rotations as the file's own quaternions/yaws where
+    they are unchanged, so read → write → read is exact to the last bit.
+    """
+    t = graph.initial_t if t is None else t
+    R = graph.initial_R if R is None else R
+    vertex_source = graph.initial_rotation_source
+    ids = np.arange(graph.n) if graph.ids is None else graph.ids
+    lines: list[str] = []
+    if t is not None and R is not None:
+        if graph.dimension == 3:
+            q = _rotation_fields(3, R, vertex_source)
+            lines += [f"{VERTEX3} {ids[k]} {_fmt(t[k])} {_fmt(q[k])}" for k in range(graph.n)]
+        else:
+            yaw = _rotation_fields(2, R, vertex_source)
+            lines += [f"{VERTEX2} {ids[k]} {_fmt(t[k])} {float(yaw[k])!r}" for k in range(graph.n)]
+    info = graph.information
+    if graph.dimension == 3:
+        q = _rotation_fields(3, graph.R, graph.rotation_source)
+        if info is None:
+            info = np.broadcast_to(np.eye(6), (graph.m, 6, 6))
+        flat = info[:, _TRIU6[0], _TRIU6[1]]
+        lines += [
+            f"{EDGE3} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(q[k])} {_fmt(flat[k])}"
+            for k in range(graph.m)
+        ]
+    else:
+        yaw = _rotation_fields(2, graph.R, graph.rotation_source)
+        if info is None:
+            info = np.broadcast_to(np.eye(3), (graph.m, 3, 3))
+        flat = info[:, _TRIU3[0], _TRIU3[1]]
+        lines += [
+            f"{EDGE2} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {float(yaw[k])!r} {_fmt(flat[k])}"
+            for k in range(graph.m)
+        ]
+    lines += [f"{FIX} {ids[v]}" for v in graph.fixed]
+    Path(path).write_text("\n".join(lines) + "\n")

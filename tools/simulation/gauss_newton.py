@@ -1,0 +1,223 @@
+"""In-process simulator of the ``gauss-newton`` estimator (:mod:`swarmpose.gauss_newton.block.agent`): the per-agent
+classes, exchanging their state messages, under three schedules.
+
+* ``gauss-seidel``: agents update one at a time in id order, each sending right away, so every
+  update sees its neighbours' current values: by the block-coordinate-descent identity of
+  :mod:`swarmpose.gauss_newton.block.step`, the global cost never increases in the Gauss–Newton phase.  (The same
+  iterates come from letting all agents of one colour of a colouring of the agent graph update
+  at once: they share no measurement.)
+* ``jacobi``: every agent updates from the same old state (the messages of the previous round),
+  then all send.  Each block's step is accepted with the others held, but neighbours move
+  together: with ω = 1 a mode in which two neighbours pull opposite ways (eigenvalue 2 of
+  D⁻¹H) keeps its size for ever, and beyond the quadratic regime the cost can rise; ω = ½ is the
+  remedy (``docs/distributed.md``).
+* ``async``: an event simulation in continuous time like the consensus simulator's
+  (:class:`swarmpose.tools.simulation.consensus.AsyncOptions`: agent rates, jitter, message drops and delays): random
+  order, and with delays or drops, stale values.  An agent that wakes up and may not step
+  (:meth:`swarmpose.gauss_newton.block.agent.GaussNewtonAgent.may_step`: the ordered mode's precedence rule) sends
+  its last state again, as the runtime's heartbeat does.
+
+A round is one update of every agent (one time unit in ``async``); after each round the observer
+evaluates f of the team's state on the non-derived measurements.  Every update sends one message
+to each neighbour agent with the poses it needs (12 float64 a pose in 3-D); the start-up
+messages (version 0) are counted too.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarmpose.consensus.consistency import rotation_exp
+from swarmpose.errors import SwarmposeError
+from swarmpose.gauss_newton.block.agent import GAUSS_NEWTON, PHASES, AgentOptions, GaussNewtonAgent, StateMessage
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.local_graph import LocalGraph, build_local_graph, measurement_graph, owners
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.problem.scenario import Scenario
+from swarmpose.tools.simulation.consensus import AsyncOptions
+
+SCHEDULES = ("gauss-seidel", "jacobi", "async")
+# Relative gap to the centralized optimum that counts as converged.
+GAP_TOLERANCE = 1e-6
+MAX_ROUNDS = 2000
+# A round "raises the cost" only beyond this relative amount: the summation of f over m
+# measurements is itself only that accurate.
+ROUNDING = 1e-12
+
+
+@dataclass(frozen=True)
+class Team:
+    """The agents' local graphs and, for the observer only, the global measurements."""
+
+    graph: PoseGraph
+    owner: np.ndarray
+    locals: list[LocalGraph]
+
+
+def team_from_graph(graph: PoseGraph, owner: np.ndarray, initial_t: np.ndarray, initial_R: np.ndarray) -> Team:
+    """Every agent's :func:`swarmpose.problem.local_graph.build_local_graph` of non-derived measurements."""
+    owner = np.asarray(owner, dtype=np.int64)
+    return Team(graph, owner, [build_local_graph(graph, owner, a, initial_t, initial_R) for a in np.unique(owner)])
+
+
+def build_team(scenario: Scenario) -> Team:
+    """:func:`team_from_graph` of a scenario (its owner map, initial estimate, non-derived measurements)."""
+    return team_from_graph(measurement_graph(scenario), owners(scenario), scenario.initial_t,
+                           rotation_exp(scenario.initial_x))
+
+
+@dataclass
+class GNRun:
+    """Outcome: final team state, rounds run, whether the stopping rule was met, the cost after each
+    round (index 0: the start), bytes sent by each agent (sorted ids), the first round at which
+    every agent had reached each phase, rounds of the Gauss–Newton phase in which the cost rose,
+    and wall time."""
+
+    schedule: str
+    t: np.ndarray
+    R: np.ndarray
+    rounds: int
+    converged: bool
+    costs: list[float]
+    bytes_sent: np.ndarray
+    messages: int
+    phase_from: dict[str, int]
+    increases: int
+    updates: int
+    seconds: float
+    gaps: list[float] = field(default_factory=list)
+
+    @property
+    def cost(self) -> float:
+        return self.costs[-1]
+
+
+class _Observer:
+    """Team state, cost per round and the stopping rule (gap to a target, or every agent settled)."""
+
+    def __init__(self, team: Team, agents: list[GaussNewtonAgent], target: float | None, gap: float) -> None:
+        self.team, self.agents, self.target, self.gap = team, agents, target, gap
+        d = team.graph.dimension
+        self.t = np.zeros((team.graph.n, d))
+        self.R = np.zeros((team.graph.n, d, d))
+        self.costs: list[float] = []
+        self.gaps: list[float] = []
+        self.phase_from: dict[str, int] = {}
+        self.increases = 0
+
+    def observe(self, k: int, settled: bool) -> bool:
+        """Record round k; True when the run should stop (converged)."""
+        for agent in self.agents:
+            self.t[agent.local.poses], self.R[agent.local.poses] = agent.estimate()
+        cost = sesync_cost(self.team.graph, self.t, self.R).total
+        lowest = min(PHASES.index(a.phase) for a in self.agents)
+        for phase in PHASES[: lowest + 1]:
+            self.phase_from.setdefault(phase, k)
+        in_gn = PHASES[lowest] == GAUSS_NEWTON
+        if in_gn and self.phase_from[GAUSS_NEWTON] < k and cost > self.costs[-1] * (1.0 + ROUNDING):
+            self.increases += 1
+        self.costs.append(cost)
+        if self.target is not None:
+            self.gaps.append((cost - self.target) / self.target)
+            return in_gn and self.gaps[-1] <= self.gap
+        return in_gn and settled
+
+
+def _outbox(agent: GaussNewtonAgent, sent: np.ndarray, row: int) -> list[tuple[int, StateMessage]]:
+    """The agent's message for each neighbour agent, counted in ``sent[row]``."""
+    out = [(b, agent.message(b)) for b in agent.local.neighbours]
+    sent[row] += sum(msg.nbytes for _, msg in out)
+    return out
+
+
+def simulate(team: Team, schedule: str = "gauss-seidel", options: AgentOptions = AgentOptions(),
+             max_rounds: int = MAX_ROUNDS, target: float | None = None, gap: float = GAP_TOLERANCE,
+             async_options: AsyncOptions = AsyncOptions()) -> GNRun:
+    """Run the team until the relative gap to ``target`` (the centralized optimum) is ≤ ``gap``, or —
+    without a target — until every agent is in Gauss–Newton and settled in the same round, or for
+    ``max_rounds`` rounds.  ``options`` are every agent's (:class:`swarmpose.gauss_newton.block.agent.AgentOptions`: ω, order)."""
+    if schedule not in SCHEDULES:
+        raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
+    if max_rounds < 1:
+        raise SwarmposeError(f"max rounds must be ≥ 1, got {max_rounds}")
+    async_options.check()
+    start = time.perf_counter()
+    agents = [GaussNewtonAgent(local, options) for local in team.locals]
+    index = {a.agent: r for r, a in enumerate(agents)}
+    sent = np.zeros(len(agents), dtype=np.int64)
+
+    def exchange(batch: list[tuple[int, StateMessage]]) -> int:
+        for b, msg in batch:
+            agents[index[b]].receive(msg)
+        return len(batch)
+
+    messages = exchange([m for r, a in enumerate(agents) for m in _outbox(a, sent, r)])
+    obs = _Observer(team, agents, target, gap)
+    converged = obs.observe(0, False)
+    if schedule == "async":
+        k, updates, converged, more = _run_async(agents, index, obs, sent, max_rounds, async_options, converged)
+        messages += more
+    else:
+        k, updates = 0, 0
+        while not converged and k < max_rounds:
+            k += 1
+            settled = True
+            for r, agent in enumerate(agents):
+                settled &= agent.step().settled
+                updates += 1
+                if schedule == "gauss-seidel":
+                    messages += exchange(_outbox(agent, sent, r))
+            if schedule == "jacobi":
+                messages += exchange([m for r, a in enumerate(agents) for m in _outbox(a, sent, r)])
+            converged = obs.observe(k, settled)
+    return GNRun(schedule=schedule, t=obs.t.copy(), R=obs.R.copy(), rounds=k, converged=converged, costs=obs.costs,
+                 bytes_sent=sent, messages=messages, phase_from=obs.phase_from, increases=obs.increases,
+                 updates=updates, seconds=time.perf_counter() - start, gaps=obs.gaps)
+
+
+def _run_async(agents: list[GaussNewtonAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
+               max_rounds: int, options: AsyncOptions, converged: bool) -> tuple[int, int, bool, int]:
+    """The ``async`` schedule; returns (rounds, updates, converged, messages sent)."""
+    rng = np.random.default_rng(options.seed)
+    n = len(agents)
+    period = 1.0 / (1.0 + options.rate_spread * rng.uniform(-1.0, 1.0, n))
+    events: list[tuple[float, int, int, int, StateMessage | None]] = []
+    seq = 0
+    for r in range(n):
+        events.append((float(rng.uniform(0.0, period[r])), seq, 0, r, None))
+        seq += 1
+    heapq.heapify(events)
+    last_settled = np.zeros(n, dtype=bool)
+    k, updates, messages = 0, 0, 0
+    while not converged and k < max_rounds:
+        now, _, kind, who, payload = heapq.heappop(events)
+        while now > k + 1 and not converged and k < max_rounds:
+            k += 1
+            converged = obs.observe(k, bool(last_settled.all()))
+        if converged or k >= max_rounds:
+            break
+        if kind == 1:
+            assert payload is not None
+            agents[who].receive(payload)
+            continue
+        agent = agents[who]
+        if agent.may_step():
+            last_settled[who] = agent.step().settled
+            updates += 1
+        for b, msg in _outbox(agent, sent, who):  # a new state, or the last one again (a heartbeat)
+            messages += 1
+            if options.drop > 0.0 and rng.random() < options.drop:
+                continue
+            if options.delay > 0.0:
+                heapq.heappush(events, (now + float(rng.uniform(0.0, 2.0 * options.delay)), seq, 1, index[b], msg))
+                seq += 1
+            else:
+                agents[index[b]].receive(msg)
+        gap = period[who] * (1.0 + options.jitter * float(rng.uniform(-1.0, 1.0)))
+        heapq.heappush(events, (now + gap, seq, 0, who, None))
+        seq += 1
+    return k, updates, converged, messages

@@ -1,0 +1,100 @@
+"""In-process execution of the ``two-level`` method (:mod:`swarmpose.gauss_newton.two_level.agent`).
+
+Synchronous hops: in each hop every agent reads the newest message each neighbour sent in the
+previous hop, advances as far as it can, and sends its message — one hop is one message latency.
+Message loss (``drop`` ∈ [0, 1)) is a message that does not arrive in that hop: its sender's
+next message (or the same one, re-sent as the runtime's heartbeat does) carries the same
+information, so loss only costs hops.  Bytes: 8 per float64 of a payload (ids included), one
+message per neighbour agent per hop in which the sender had something new.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarmpose.gauss_newton.two_level.stages import StageMessage, StagePayload, StageRunner
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
+from swarmpose.tools.simulation.gauss_newton import Team
+
+MAX_HOPS = 2_000_000
+
+
+def payload_floats(payload: StagePayload | None) -> int:
+    """Float64 values a payload carries (its wire size is about 8 bytes each)."""
+    if payload is None:
+        return 0
+    if payload.rows is not None:
+        return payload.rows.size + payload.ids.size
+    if payload.known is not None:
+        return sum(v.size + 1 for v in payload.known.values())
+    return 0
+
+
+def message_bytes(msg: StageMessage) -> int:
+    return 8 * (payload_floats(msg.current) + payload_floats(msg.previous)) + 32
+
+
+@dataclass
+class TwoLevelRun:
+    """Final team state and cost, hops, CG iterations (in all, and per solve: rotations,
+    positions, then each Gauss–Newton step), Gauss–Newton steps, bytes sent per agent (team
+    order), messages, wall time, the team's cost at the Gauss–Newton start and after each step,
+    and whether every agent finished its program."""
+
+    t: np.ndarray
+    R: np.ndarray
+    cost: float
+    hops: int
+    cg_iterations: int
+    outer: int
+    bytes_sent: np.ndarray
+    messages: int
+    seconds: float
+    costs: list[float]
+    finished: bool
+    solves: list[int]
+
+
+def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0,
+               max_hops: int = MAX_HOPS) -> tuple[int, np.ndarray, int]:
+    """Hop every runner to the end of its program: ``(hops, bytes sent per runner, messages)``."""
+    rng = np.random.default_rng(seed)
+    by_id = {r.local.agent: r for r in runners}
+    sent = np.zeros(len(runners))
+    outbox = {a: r.message() for a, r in by_id.items()}
+    messages = hops = 0
+    while hops < max_hops and not all(r.done for r in runners):
+        hops += 1
+        for r in runners:
+            for b in r.local.neighbours:
+                if drop == 0.0 or rng.random() >= drop:
+                    r.receive(outbox[b])
+        changed = [r.advance() for r in runners]
+        for row, r in enumerate(runners):
+            outbox[r.local.agent] = r.message()
+            if changed[row]:
+                sent[row] += message_bytes(outbox[r.local.agent]) * len(r.local.neighbours)
+                messages += len(r.local.neighbours)
+    return hops, sent, messages
+
+
+def simulate_two_level(team: Team, init: str = "chordal", coarse_first: int | None = None,
+                       drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS) -> TwoLevelRun:
+    """Run every agent of ``team`` to the end of its program (or ``max_hops``)."""
+    started = time.perf_counter()
+    ids = [local.agent for local in team.locals]
+    agents = [TwoLevelAgent(local, ids, init, coarse_first) for local in team.locals]
+    hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops)
+    d = team.graph.dimension
+    t, R = np.zeros((team.graph.n, d)), np.zeros((team.graph.n, d, d))
+    for agent in agents:
+        t[agent.local.poses], R[agent.local.poses] = agent.estimate()
+    first = agents[0]
+    return TwoLevelRun(t=t, R=R, cost=sesync_cost(team.graph, t, R).total, hops=hops,
+                       cg_iterations=first.cg_iterations, solves=first.solves, outer=first.outer, bytes_sent=sent,
+                       messages=messages, seconds=time.perf_counter() - started, costs=first.costs,
+                       finished=all(agent.done for agent in agents))
