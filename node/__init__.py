@@ -1,8 +1,135 @@
-"""swarmpose agent side: estimation maths, wire format and the agent process.
+"""swarmpose: a team of agent processes agreeing on every agent's pose over Eclipse Zenoh.
 
-The maths modules (``so3``, ``so2``, ``se3``, ``graph``, ``scenario``) do no I/O beyond
-reading and writing scenario documents, so the same update law runs in the in-process
-simulator and in the agent process.
+The public API, for programs that embed swarmpose (README, "Python API")::
+
+    import swarmpose
+
+    graph = swarmpose.read_g2o("garage.g2o")                       # pose graphs
+    solution = swarmpose.solve(graph, method="rs+ps")              # centralized RS + PS
+    scenario = swarmpose.paper_ring(5, seed=1)                     # seeded scenarios
+    result = swarmpose.simulate(scenario)                          # in-process team
+    result = swarmpose.spawn("ring.json", swarmpose.SpawnOptions(timeout_s=60))   # processes
+    agent = swarmpose.make_agent(swarmpose.ScenarioAgent(scenario, 0), connect=["tcp/127.0.0.1:7447"])
+
+Names are imported when first used, so ``import swarmpose`` costs nothing an agent process
+does not need.  The layout of the package: :mod:`swarmpose.geometry`, :mod:`swarmpose.problem`,
+:mod:`swarmpose.pgo`, the estimator families :mod:`swarmpose.consensus` and
+:mod:`swarmpose.gauss_newton` (:mod:`swarmpose.families`), :mod:`swarmpose.runtime` (the agent
+process), :mod:`swarmpose.router`, and the operator programs in :mod:`swarmpose.tools`.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+# Public name → the module that defines it.
+_API = {
+    "SwarmposeError": "swarmpose.errors",
+    "InputError": "swarmpose.errors",
+    "PoseGraph": "swarmpose.problem.graph",
+    "read_g2o": "swarmpose.tools.formats.g2o",
+    "write_g2o": "swarmpose.tools.formats.g2o",
+    "write_tum": "swarmpose.tools.formats.tum",
+    "Scenario": "swarmpose.problem.scenario",
+    "load_scenario": "swarmpose.problem.scenario",
+    "save_scenario": "swarmpose.problem.scenario",
+    "paper_ring": "swarmpose.tools.scenarios.generators",
+    "grid": "swarmpose.tools.scenarios.generators",
+    "random_geometric": "swarmpose.tools.scenarios.generators",
+    "from_g2o": "swarmpose.tools.scenarios.generators",
+    "solve": "swarmpose.pgo.pipeline",
+    "Solution": "swarmpose.pgo.pipeline",
+    "simulate": "swarmpose.tools.simulation",
+    "SimulateOptions": "swarmpose.tools.simulation",
+    "AsyncOptions": "swarmpose.tools.simulation.consensus",
+    "spawn": "swarmpose.tools.launch.spawn",
+    "SpawnOptions": "swarmpose.tools.launch.spawn",
+    "demo": "swarmpose.tools.launch.demo",
+    "observe": "swarmpose.tools.observe.watch",
+    "ObserveOptions": "swarmpose.tools.observe.observer",
+    "TeamResult": "swarmpose.tools.verdicts",
+    "Agent": "swarmpose.runtime.agent",
+    "RuntimeOptions": "swarmpose.runtime.agent",
+    "AgentSettings": "swarmpose.runtime.settings",
+    "FaultSettings": "swarmpose.runtime.settings",
+    "make_agent": "swarmpose.runtime.settings",
+    "ScenarioAgent": "swarmpose.problem.agent_file",
+    "load_agent_file": "swarmpose.problem.agent_file",
+    "ConsensusOptions": "swarmpose.consensus.options",
+    "GaussNewtonOptions": "swarmpose.gauss_newton.options",
+}
+
+__all__ = [
+    "__version__",
+    "SwarmposeError",
+    "InputError",
+    "PoseGraph",
+    "read_g2o",
+    "write_g2o",
+    "write_tum",
+    "Scenario",
+    "load_scenario",
+    "save_scenario",
+    "paper_ring",
+    "grid",
+    "random_geometric",
+    "from_g2o",
+    "solve",
+    "Solution",
+    "simulate",
+    "SimulateOptions",
+    "AsyncOptions",
+    "spawn",
+    "SpawnOptions",
+    "demo",
+    "observe",
+    "ObserveOptions",
+    "TeamResult",
+    "Agent",
+    "RuntimeOptions",
+    "AgentSettings",
+    "FaultSettings",
+    "make_agent",
+    "ScenarioAgent",
+    "load_agent_file",
+    "ConsensusOptions",
+    "GaussNewtonOptions",
+]
+
+if TYPE_CHECKING:
+    from swarmpose.consensus.options import ConsensusOptions
+    from swarmpose.errors import InputError, SwarmposeError
+    from swarmpose.gauss_newton.options import GaussNewtonOptions
+    from swarmpose.pgo.pipeline import Solution, solve
+    from swarmpose.problem.agent_file import ScenarioAgent, load_agent_file
+    from swarmpose.problem.graph import PoseGraph
+    from swarmpose.problem.scenario import Scenario, load_scenario, save_scenario
+    from swarmpose.runtime.agent import Agent, RuntimeOptions
+    from swarmpose.runtime.settings import AgentSettings, FaultSettings, make_agent
+    from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+    from swarmpose.tools.formats.tum import write_tum
+    from swarmpose.tools.launch.demo import demo
+    from swarmpose.tools.launch.spawn import SpawnOptions, spawn
+    from swarmpose.tools.observe.observer import ObserveOptions
+    from swarmpose.tools.observe.watch import observe
+    from swarmpose.tools.scenarios.generators import from_g2o, grid, paper_ring, random_geometric
+    from swarmpose.tools.simulation import SimulateOptions, simulate
+    from swarmpose.tools.simulation.consensus import AsyncOptions
+    from swarmpose.tools.verdicts import TeamResult
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name on first use (PEP 562)."""
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'swarmpose' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))

@@ -17,8 +17,9 @@ import time
 
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import add_security_options, security_from_args
-from swarmpose.tools.observe.observer import ObserveOptions, Observer, TeamFeed
-from swarmpose.tools.evaluation.truth import ConsensusReference
+from swarmpose.tools.observe.feed import TeamFeed
+from swarmpose.tools.observe.observer import ObserveOptions, Observer
+from swarmpose.consensus.judge import ConsensusJudge
 
 
 def main() -> int:
@@ -37,7 +38,7 @@ def main() -> int:
     with zconfig.open_session(conf, "netns observer") as session:
         feed = TeamFeed(session, args.namespace)
         options = ObserveOptions(namespace=args.namespace, timeout_s=args.timeout, expected_agents=args.expect)
-        observer = Observer(feed, options, lambda meas: ConsensusReference(meas))
+        observer = Observer(feed, options, lambda meas: ConsensusJudge(meas))
         deadline = time.monotonic() + args.timeout
         while not stop.is_set() and time.monotonic() < deadline:
             observer.poll()

@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from swarmpose.consensus import messages
+
 from swarmpose.runtime import wire, zconfig
 from swarmpose.errors import SwarmposeError
 from swarmpose.runtime.security import Security
@@ -47,7 +49,7 @@ def main(spec_path: str) -> int:
             with session:
                 extra = spec["extra_id"]
                 token = session.liveliness().declare_token(f"{prefix}/alive/{extra}")
-                fake_meas = wire.encode_measurements(extra, 3, np.array([spec["ids"][0]]), np.zeros((1, 3)),
+                fake_meas = messages.encode_measurements(extra, 3, np.array([spec["ids"][0]]), np.zeros((1, 3)),
                                                      np.eye(3)[None], estimator="consensus", mode="pose", law="21",
                                                      consistency="pairwise", known_R=None)
                 queryable = session.declare_queryable(f"{prefix}/agent/{extra}/meas",
@@ -57,7 +59,7 @@ def main(spec_path: str) -> int:
                 while time.monotonic() < until:
                     for agent in spec["ids"]:
                         session.put(f"{prefix}/agent/{agent}/state",
-                                    wire.encode_state(agent, 1, k, fake_t, fake_x, time.time() + 3600))
+                                    messages.encode_state(agent, 1, k, fake_t, fake_x, time.time() + 3600))
                         published += 1
                     k += 1
                     time.sleep(0.01)

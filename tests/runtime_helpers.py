@@ -73,7 +73,7 @@ def distance_to_equilibrium_set(scenario: Path, report: dict, mode: str = "pose"
     """The reported estimates' relative distance to the simulator's own Theorem 3 set, computed
     from the scenario file (not from what the network said)."""
     from swarmpose.problem.scenario import load_scenario
-    from swarmpose.tools.simulation.consensus import build_problem, evaluate
+    from swarmpose.consensus.problem import build_problem, evaluate
 
     problem = build_problem(load_scenario(scenario), mode=mode)
     est = sorted(report["estimates"], key=lambda e: e["id"])

@@ -14,7 +14,8 @@ from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_con
 from swarmpose.errors import DisconnectedGraphError
 from swarmpose.problem.graph import laplacian
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
-from swarmpose.tools.simulation.consensus import build_problem, run_sync
+from swarmpose.consensus.problem import build_problem
+from swarmpose.tools.simulation.consensus import run_sync
 
 
 def _paper_svd_set(L: np.ndarray, delta: np.ndarray, tb: np.ndarray) -> np.ndarray:

@@ -179,19 +179,20 @@ def test_bad_input_raises_one_line_errors() -> None:
 def test_the_agent_estimator_never_takes_a_non_finite_step() -> None:
     """Neighbour values that are finite (so the wire admits them) but absurd overflow the law: the
     step is not taken and the estimate stays what it was; with sane values it moves again."""
+    from swarmpose.consensus import messages
     from swarmpose.runtime import wire
-    from swarmpose.runtime.families import ConsensusEstimator
+    from swarmpose.consensus.estimator import ConsensusEstimator
     from swarmpose.problem.local import local_problem
 
     scenario = paper_ring(5, seed=1)
     agents = {a: ConsensusEstimator(local_problem(scenario, a)) for a in range(5)}
     me = agents[0]
-    me.start({j: wire.decode_measurements(agents[j].meas_payload(), j) for j in me.neighbours})
+    me.start({j: messages.decode_measurements(agents[j].meas_payload(), j) for j in me.neighbours})
     t0, x0 = me.t.copy(), me.x.copy()
-    absurd = {j: wire.State(id=j, inc=1, k=1, t=np.full(3, 1e308), x=np.full(3, 1e308), stamp=0.0)
+    absurd = {j: messages.State(id=j, inc=1, k=1, t=np.full(3, 1e308), x=np.full(3, 1e308), stamp=0.0)
               for j in me.neighbours}
     me.step(absurd)
     assert np.array_equal(me.t, t0) and np.array_equal(me.x, x0)
-    sane = {j: wire.decode_state(agents[j].state_payload(1, 1, 0.0), j) for j in me.neighbours}
+    sane = {j: messages.decode_state(agents[j].state_payload(1, 1, 0.0), j) for j in me.neighbours}
     me.step(sane)
     assert np.all(np.isfinite(me.t)) and not np.array_equal(me.t, t0)

@@ -13,7 +13,8 @@ from swarmpose.geometry import so2, so3
 from swarmpose.consensus.consistency import yaw_windings
 from swarmpose.errors import SwarmposeError
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
-from swarmpose.tools.simulation.consensus import AsyncOptions, build_problem, error_to_truth, run_async, run_sync
+from swarmpose.consensus.problem import build_problem
+from swarmpose.tools.simulation.consensus import AsyncOptions, error_to_truth, run_async, run_sync
 
 LOSSY = AsyncOptions(rate_spread=0.3, jitter=0.3, drop=0.1, delay=0.5, seed=3)
 

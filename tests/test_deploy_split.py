@@ -8,13 +8,13 @@ import re
 import numpy as np
 import pytest
 
-from swarmpose.problem.agent_file import FORMAT, classify_configs, load_agent_config
+from swarmpose.problem.agent_file import FORMAT, classify_configs, load_agent_file
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.local import local_problem
 from swarmpose.problem.scenario import load_scenario, save_scenario
 from tests.runtime_helpers import unique_namespace, wait_until_gone
 from swarmpose.tools.scenarios import generators
-from swarmpose.tools.commands.observe import observe
+from swarmpose.tools.observe.watch import observe
 from swarmpose.tools.observe.observer import ObserveOptions
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
@@ -43,7 +43,7 @@ def test_split_files_give_back_each_agents_local_problem_bit_for_bit(run_cli, tm
     assert [f.name for f in files] == sorted(f"agent-{a}.json" for a in range(8))
     for a in range(8):
         path = tmp_path / "agents" / f"agent-{a}.json"
-        assert _same(load_agent_config(path), local_problem(scenario, a))
+        assert _same(load_agent_file(path).consensus, local_problem(scenario, a))
         doc = json.loads(path.read_text())
         assert doc["format"] == FORMAT and doc["id"] == a
         # Only its own measurements; nothing about any other agent's pose.
@@ -57,19 +57,19 @@ def test_known_rotation_only_when_the_scenario_has_truth(tmp_path):
     doc = scenario.to_dict()
     doc["truth"] = None
     (tmp_path / "no-truth.json").write_text(json.dumps(doc))
-    from swarmpose.tools.commands.split import split_scenario
+    from swarmpose.tools.scenarios.split import split_scenario
 
     split_scenario(load_scenario(tmp_path / "ring.json"), tmp_path / "with")
     split_scenario(load_scenario(tmp_path / "no-truth.json"), tmp_path / "without")
-    assert np.array_equal(load_agent_config(tmp_path / "with" / "agent-2.json").known_R, scenario.truth_R[2])
-    assert load_agent_config(tmp_path / "without" / "agent-2.json").known_R is None
+    assert np.array_equal(load_agent_file(tmp_path / "with" / "agent-2.json").consensus.known_R, scenario.truth_R[2])
+    assert load_agent_file(tmp_path / "without" / "agent-2.json").consensus.known_R is None
 
 
 def _agent_file(tmp_path, **changes):
     scenario = generators.paper_ring(5, seed=1)
     from swarmpose.problem.agent_file import agent_document
 
-    doc = agent_document(local_problem(scenario, 0), scenario)
+    doc = agent_document(scenario, 0)
     doc.update(changes)
     path = tmp_path / "agent.json"
     path.write_text(json.dumps(doc))
@@ -85,7 +85,7 @@ def _agent_file(tmp_path, **changes):
 ])
 def test_bad_agent_files_name_the_file_and_field(tmp_path, changes, message):
     with pytest.raises(SwarmposeError, match=re.escape(message)):
-        load_agent_config(_agent_file(tmp_path, **changes))
+        load_agent_file(_agent_file(tmp_path, **changes))
 
 
 def test_config_files_are_classified_by_content(tmp_path):
@@ -122,7 +122,7 @@ def test_a_team_runs_from_per_agent_files_alone(tmp_path):
     """Agents given only their own file (no scenario anywhere near them) converge as usual."""
     scenario = generators.paper_ring(5, seed=1)
     save_scenario(scenario, tmp_path / "ring.json")
-    from swarmpose.tools.commands.split import split_scenario
+    from swarmpose.tools.scenarios.split import split_scenario
 
     files = split_scenario(scenario, tmp_path / "agents")
     (tmp_path / "ring.json").unlink()
@@ -133,8 +133,9 @@ def test_a_team_runs_from_per_agent_files_alone(tmp_path):
         group.wait_for_line(router, "listening on", 15)
         for path in files:
             group.start(path.stem, ["agent", "--config", str(path), "--connect", endpoint, "--namespace", ns])
-        code, report = observe([endpoint], ns, ObserveOptions(namespace=ns, timeout_s=60, expected_agents=5),
-                               abort=lambda: ", ".join(c.tail(2) for c in group.crashed()) or None)
+        result = observe(ObserveOptions(namespace=ns, connect=(endpoint,), timeout_s=60, expected_agents=5),
+                         abort=lambda: ", ".join(c.tail(2) for c in group.crashed()) or None)
+        code, report = result.exit_code, result.report
     assert code == 0, report.get("aborted")
     assert report["converged"] and report["agents"] == 5
     assert wait_until_gone(ns, 5.0) == []

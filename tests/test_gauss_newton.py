@@ -13,7 +13,8 @@ from swarmpose.geometry import so3
 from swarmpose.gauss_newton.block.chordal import DistributedChordal
 from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.block.step import BlockGaussNewton
-from swarmpose.gauss_newton.block.agent import AgentOptions, GaussNewtonAgent, StateMessage
+from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
+from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph, build_local_graph
 from swarmpose.pgo.chordal import chordal_rotations, positions
@@ -154,7 +155,7 @@ def test_distributed_chordal_equals_the_centralized_chordal_solution() -> None:
 def test_messages_keep_the_newest_version_and_the_receiver_takes_only_its_poses() -> None:
     graph, t, R = random_graph(np.random.default_rng(9), n=24, loops=20)
     owner = _contiguous(graph.n, 3)
-    agents = [GaussNewtonAgent(loc, AgentOptions(init="given")) for loc in _team(graph, owner, t, R)]
+    agents = [BlockAgent(loc, BlockOptions(init="given")) for loc in _team(graph, owner, t, R)]
     a, b = agents[0], agents[1]
     assert not b.ready
     broadcast = a.message(None)
@@ -164,7 +165,8 @@ def test_messages_keep_the_newest_version_and_the_receiver_takes_only_its_poses(
     assert not b.receive(broadcast)  # same version again
     slots = b.local.foreign_slots(b.local.receives[0])
     assert np.array_equal(b.foreign.t[slots], t[b.local.receives[0]])
-    stale = StateMessage(0, -1 + broadcast.version, "gauss-newton", False, broadcast.ids, broadcast.t + 1, broadcast.R)
+    stale = PoseState(id=0, k=broadcast.k - 1, phase="gauss-newton", settled=False, ids=broadcast.ids,
+                      t=broadcast.t + 1, R=broadcast.R)
     assert not b.receive(stale)
     assert np.array_equal(b.foreign.t[slots], t[b.local.receives[0]])
     ids, t_sep, R_sep = BlockGaussNewton(a.local, t[a.local.poses], R[a.local.poses]).separator(1)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from swarmpose.gauss_newton.block.agent import AgentOptions
+from swarmpose.gauss_newton.block.agent import BlockOptions
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.noise import chain
 from swarmpose.pgo.pipeline import solve
@@ -16,7 +16,8 @@ from tests.test_pgo_cost import random_graph
 from swarmpose.tools.formats.g2o import read_g2o
 from swarmpose.tools.scenarios.generators import grid, paper_ring, random_geometric
 from swarmpose.tools.simulation.reports import gauss_newton_report
-from swarmpose.tools.simulation.consensus import AsyncOptions, build_problem, error_to_truth, run_sync
+from swarmpose.consensus.problem import build_problem
+from swarmpose.tools.simulation.consensus import AsyncOptions, error_to_truth, run_sync
 from swarmpose.tools.simulation.gauss_newton import team_from_graph, simulate
 
 GAP = 1e-6
@@ -36,7 +37,7 @@ def test_a_four_agent_trajectory_split_reaches_the_centralized_cost(schedule: st
     """From the odometry guess, via the distributed chordal start; in the Gauss–Newton phase the
     cost never rises under Gauss–Seidel and delay-free asynchronous updates (block coordinate descent)."""
     team, f_star = trajectory_team()
-    run = simulate(team, schedule, AgentOptions(relaxation=relaxation), max_rounds=1000, target=f_star)
+    run = simulate(team, schedule, BlockOptions(relaxation=relaxation), max_rounds=1000, target=f_star)
     assert run.converged and run.gaps[-1] <= GAP
     assert run.phase_from["rotation"] == 0 < run.phase_from["translation"] < run.phase_from["gauss-newton"]
     if schedule != "jacobi":
@@ -52,9 +53,9 @@ def test_stale_values_and_lost_messages_still_converge() -> None:
     over-relaxed."""
     team, f_star = trajectory_team(seed=12)
     options = AsyncOptions(delay=1.0, drop=0.1, seed=3)
-    plain = simulate(team, "async", AgentOptions(), max_rounds=1500, target=f_star, async_options=options)
+    plain = simulate(team, "async", BlockOptions(), max_rounds=1500, target=f_star, async_options=options)
     assert plain.converged and plain.gaps[-1] <= GAP
-    ordered = simulate(team, "async", AgentOptions(relaxation=1.8, ordered=True), max_rounds=1500, target=f_star,
+    ordered = simulate(team, "async", BlockOptions(relaxation=1.8, ordered=True), max_rounds=1500, target=f_star,
                        async_options=options)
     assert ordered.converged and ordered.gaps[-1] <= GAP and ordered.increases == 0
 
@@ -67,10 +68,10 @@ def test_plain_jacobi_keeps_the_bipartite_mode_and_half_damping_removes_it() -> 
     graph = PoseGraph(dimension=3, n=2, i=np.array([0, 1]), j=np.array([1, 0]), t=np.array([[1.0, 0, 0], [-1.0, 0, 0]]),
                       R=eye, kappa=np.ones(2), tau=np.ones(2))
     team = team_from_graph(graph, np.array([0, 1]), np.zeros((2, 3)), eye)
-    plain = simulate(team, "jacobi", AgentOptions(init="given", relaxation=1.0), max_rounds=10)
+    plain = simulate(team, "jacobi", BlockOptions(init="given", relaxation=1.0), max_rounds=10)
     assert plain.costs == pytest.approx([2.0] * 11)
-    damped = simulate(team, "jacobi", AgentOptions(init="given", relaxation=0.5), max_rounds=10)
-    seidel = simulate(team, "gauss-seidel", AgentOptions(init="given", relaxation=1.0), max_rounds=10)
+    damped = simulate(team, "jacobi", BlockOptions(init="given", relaxation=0.5), max_rounds=10)
+    seidel = simulate(team, "gauss-seidel", BlockOptions(init="given", relaxation=1.0), max_rounds=10)
     assert damped.costs[1] < 1e-20 and seidel.costs[1] < 1e-20
 
 
@@ -92,7 +93,7 @@ def test_four_agents_on_the_first_300_poses_of_sphere2500(datasets_dir) -> None:
                       tau=g.tau[keep])
     team = team_from_graph(graph, (np.arange(n) * 4 // n).astype(np.int64), g.initial_t[:n], g.initial_R[:n])
     f_star = solve(graph, "rs+ps").sesync.total
-    run = simulate(team, "gauss-seidel", AgentOptions(relaxation=1.8), max_rounds=400, target=f_star)
+    run = simulate(team, "gauss-seidel", BlockOptions(relaxation=1.8), max_rounds=400, target=f_star)
     assert run.converged and abs(run.gaps[-1]) <= GAP and run.increases == 0
 
 

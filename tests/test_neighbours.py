@@ -7,13 +7,15 @@ import time
 import numpy as np
 import pytest
 
+from swarmpose.consensus import messages
+
 from swarmpose.runtime import wire
 from swarmpose.runtime.agent import FRESH_INTERVALS, delay_damping
 
 
-def _held(*ages_s: float) -> dict[int, wire.State]:
+def _held(*ages_s: float) -> dict[int, messages.State]:
     now = time.time()
-    return {j: wire.decode_state(wire.encode_state(j, 1, 5, np.zeros(3), np.zeros(3), now - age), j)
+    return {j: messages.decode_state(messages.encode_state(j, 1, 5, np.zeros(3), np.zeros(3), now - age), j)
             for j, age in enumerate(ages_s)}
 
 

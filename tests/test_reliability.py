@@ -17,7 +17,7 @@ from tests.runtime_helpers import (
     REPO, distance_to_equilibrium_set, read_report, spawn_team, unique_namespace, wait_until_gone,
 )
 from tests.test_wire_fuzz import corpus
-from swarmpose.tools.observe.observer import TeamFeed
+from swarmpose.tools.observe.feed import TeamFeed
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes

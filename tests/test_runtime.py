@@ -21,7 +21,7 @@ from tests.runtime_helpers import (
     wait_until_gone,
 )
 from swarmpose.tools.scenarios import generators
-from swarmpose.tools.observe.observer import TeamFeed
+from swarmpose.tools.observe.feed import TeamFeed
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes

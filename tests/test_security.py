@@ -32,7 +32,7 @@ from swarmpose.tools.scenarios import generators
 from swarmpose.tools.deployment.certs import make_pki
 from swarmpose.tools.deployment.inventory import SecuritySpec
 from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
-from swarmpose.tools.simulation.consensus import build_problem, evaluate
+from swarmpose.consensus.problem import build_problem, evaluate
 
 pytestmark = pytest.mark.processes
 

@@ -78,10 +78,10 @@ def test_simulate_errors_are_one_line(run_cli, tmp_path: Path, scenario_file) ->
 
 
 def test_figures_writes_both_pngs(run_cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from swarmpose.tools.commands import figures as cmd_figures
+    from swarmpose.tools.plots import paper_figures
 
-    monkeypatch.setattr(cmd_figures, "DIVERGENCE_TIME", 10.0)
-    monkeypatch.setattr(cmd_figures, "CONVERGENCE_TIME", 3.0)
+    monkeypatch.setattr(paper_figures, "DIVERGENCE_TIME", 10.0)
+    monkeypatch.setattr(paper_figures, "CONVERGENCE_TIME", 3.0)
     code, stdout, _ = run_cli("figures", "--out", tmp_path, "--seed", "1")
     assert code == 0
     for name in ("fig2.png", "fig3.png"):

@@ -12,7 +12,7 @@ import pytest
 from swarmpose.geometry import so3
 from swarmpose.errors import SwarmposeError
 from tests.test_pgo_cost import loop_cost, random_graph
-from swarmpose.tools.commands import perturb as cmd_perturb
+from swarmpose.tools.commands import scenario as cmd_scenario
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 
 DATASETS = ["parking-garage.g2o", "sphere_bignoise_vertex3.g2o", "torus3D.g2o", "sphere2500.g2o",
@@ -90,9 +90,9 @@ def test_bad_input_is_a_one_line_error(run_cli, tmp_path, lines: list[str], mess
 
 
 def _perturb(*argv: str) -> int:
-    parser = argparse.ArgumentParser(prog="swarmpose scenario")
-    cmd_perturb.register(parser.add_subparsers(dest="scenario"))
-    args = parser.parse_args(["perturb", *map(str, argv)])
+    parser = argparse.ArgumentParser(prog="swarmpose")
+    cmd_scenario.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["scenario", "perturb", *map(str, argv)])
     return args.func(args)
 
 

@@ -16,7 +16,8 @@ from swarmpose.pgo.cost import ISOTROPIC
 from swarmpose.pgo.linearise import BlockSystem, linearise
 from swarmpose.pgo.pipeline import solve
 from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
-from swarmpose.runtime.wire import REASONS, Rejected, StageState, decode_stage_state, encode_stage_state
+from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
+from swarmpose.runtime.wire import REASONS, Rejected
 from tests.test_gauss_newton_team import trajectory_team
 from swarmpose.tools.formats.g2o import read_g2o
 from swarmpose.tools.simulation.two_level import run_stages, simulate_two_level
@@ -144,7 +145,7 @@ def test_stage_messages_round_trip(current, previous, stage, inc) -> None:
 @settings(max_examples=150, deadline=None)
 @given(st.binary(max_size=400))
 def test_hostile_stage_payloads_are_rejected_not_raised(payload: bytes) -> None:
-    assert isinstance(decode_stage_state(payload, 1), (Rejected, StageState))
+    assert isinstance(decode_stage_state(payload, 1), (Rejected, StageMessage))
 
 
 def test_malformed_stage_messages_name_their_fault() -> None:

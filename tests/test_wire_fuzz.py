@@ -17,6 +17,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarmpose.consensus import messages
+
 from swarmpose.runtime import wire
 from swarmpose.runtime.neighbours import NeighbourTable
 
@@ -25,14 +27,14 @@ KEY_ID = 3
 
 
 def _valid_state(rng: np.random.Generator, k: int) -> bytes:
-    return wire.encode_state(KEY_ID, 7, k, rng.normal(size=3), rng.normal(size=3), 1.7e9 + k)
+    return messages.encode_state(KEY_ID, 7, k, rng.normal(size=3), rng.normal(size=3), 1.7e9 + k)
 
 
 def _valid_meas(rng: np.random.Generator) -> bytes:
     from swarmpose.geometry import so3
 
     R = so3.random_rotations(rng, 2)
-    return wire.encode_measurements(KEY_ID, 3, np.array([1, 4]), rng.normal(size=(2, 3)), R,
+    return messages.encode_measurements(KEY_ID, 3, np.array([1, 4]), rng.normal(size=(2, 3)), R,
                                     estimator="consensus", mode="pose", law="21", consistency="pairwise")
 
 
@@ -82,13 +84,13 @@ def test_decoders_survive_the_corpus_and_count_reasons(capsys):
     reasons: Counter[str] = Counter()
     accepted = 0
     for payload in corpus():
-        for result in (wire.decode_state(payload, KEY_ID), wire.decode_measurements(payload, KEY_ID)):
+        for result in (messages.decode_state(payload, KEY_ID), messages.decode_measurements(payload, KEY_ID)):
             if isinstance(result, wire.Rejected):
                 assert result.reason in wire.REASONS
                 reasons[result.reason] += 1
             else:
                 accepted += 1
-                if isinstance(result, wire.State):
+                if isinstance(result, messages.State):
                     assert np.all(np.isfinite(result.t)) and np.all(np.isfinite(result.x))
                     assert result.id == KEY_ID and result.t.shape == (3,) and result.x.shape == (3,)
                 else:
@@ -102,20 +104,20 @@ def test_decoders_survive_the_corpus_and_count_reasons(capsys):
 
 def test_neighbour_table_state_is_unchanged_by_rejected_messages():
     rng = np.random.default_rng(1)
-    table = NeighbourTable([KEY_ID], wire.decode_state)
+    table = NeighbourTable([KEY_ID], messages.decode_state)
     good = _valid_state(rng, 10)
     assert table.offer(KEY_ID, good)
     version, before = table.snapshot()
     rejected = 0
     for payload in corpus(seed=2)[:20000]:
-        msg = wire.decode_state(payload, KEY_ID)
+        msg = messages.decode_state(payload, KEY_ID)
         accepted = table.offer(KEY_ID, payload)
         if not accepted:
             rejected += 1
             v, now = table.snapshot()
             assert v == version and now[KEY_ID] == before[KEY_ID]
         else:
-            assert isinstance(msg, wire.State) and (msg.inc != 7 or msg.k >= 10)
+            assert isinstance(msg, messages.State) and (msg.inc != 7 or msg.k >= 10)
             version, before = table.snapshot()
         assert np.all(np.isfinite(before[KEY_ID].t))
     counters = table.counters()
@@ -124,12 +126,12 @@ def test_neighbour_table_state_is_unchanged_by_rejected_messages():
 
 def test_replayed_old_iterations_are_dropped_as_replays():
     rng = np.random.default_rng(3)
-    table = NeighbourTable([KEY_ID], wire.decode_state)
+    table = NeighbourTable([KEY_ID], messages.decode_state)
     assert table.offer(KEY_ID, _valid_state(rng, 20))
     assert not table.offer(KEY_ID, _valid_state(rng, 5))
     assert table.offer(KEY_ID, _valid_state(rng, 20))  # the same iteration again: a republish
     assert table.counters()["dropped"] == {"replay": 1}
-    assert not table.offer(KEY_ID + 1, wire.encode_state(KEY_ID + 1, 1, 1, np.zeros(3), np.zeros(3), 2e9))
+    assert not table.offer(KEY_ID + 1, messages.encode_state(KEY_ID + 1, 1, 1, np.zeros(3), np.zeros(3), 2e9))
     assert table.counters()["dropped"]["unknown_sender"] == 1
 
 
@@ -140,8 +142,8 @@ finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
 @given(agent=st.integers(0, 2**31), inc=st.integers(0, 2**31), k=st.integers(0, 2**40),
        t=st.lists(finite, min_size=3, max_size=3), x=st.lists(finite, min_size=3, max_size=3), stamp=finite)
 def test_state_round_trip(agent, inc, k, t, x, stamp):
-    msg = wire.decode_state(wire.encode_state(agent, inc, k, np.array(t), np.array(x), stamp), agent)
-    assert isinstance(msg, wire.State)
+    msg = messages.decode_state(messages.encode_state(agent, inc, k, np.array(t), np.array(x), stamp), agent)
+    assert isinstance(msg, messages.State)
     assert (msg.id, msg.inc, msg.k, msg.stamp) == (agent, inc, k, stamp)
     assert msg.t.tolist() == t and msg.x.tolist() == x
 
@@ -152,6 +154,6 @@ def test_state_round_trip(agent, inc, k, t, x, stamp):
     lambda children: st.lists(children, max_size=5) | st.dictionaries(st.text(max_size=5), children, max_size=8),
     max_leaves=30)))
 def test_decoders_never_raise(payload):
-    for result in (wire.decode_state(payload, KEY_ID), wire.decode_measurements(payload, KEY_ID),
+    for result in (messages.decode_state(payload, KEY_ID), messages.decode_measurements(payload, KEY_ID),
                    wire.decode_status(payload, KEY_ID)):
-        assert isinstance(result, (wire.Rejected, wire.State, wire.MeasurementSet, dict))
+        assert isinstance(result, (wire.Rejected, messages.State, messages.MeasurementSet, dict))

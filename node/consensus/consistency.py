@@ -14,38 +14,17 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csgraph
 
-from swarmpose.geometry import so2, so3
+from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph, adjacency
 
-CONSISTENCY_OPTIONS = ("raw", "pairwise", "broken-edge")
 # §VI: agent 1's measurement of agent 2 is "increased by 2.5 % in magnitude".
 BROKEN_EDGE_FACTOR = 1.025
 
 
-def rotation_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors of ``(..., d, d)`` rotations: ``(..., 3)`` in 3-D, ``(..., 1)`` yaw in 2-D."""
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape[-1] == 3:
-        return so3.log(R)
-    return so2.log(R)[..., None]
-
-
-def rotation_exp(x: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`rotation_log`: ``(..., 3)`` axis-angle or ``(..., 1)`` yaw to matrices."""
-    x = np.asarray(x, dtype=np.float64)
-    if x.shape[-1] == 3:
-        return so3.exp(x)
-    return so2.exp(x[..., 0])
-
-
-def _project(M: np.ndarray) -> np.ndarray:
-    return so3.project(M) if M.shape[-1] == 3 else so2.project(M)
-
-
 def rotation_vectors(graph: PoseGraph) -> np.ndarray:
     """x̃_ij = log(R̃_ij)^∨ of every measurement: (m, 3) in 3-D, (m, 1) yaw in 2-D."""
-    return rotation_log(graph.R)
+    return rotation.log(graph.R)
 
 
 def minimal_violation(graph: PoseGraph) -> dict[str, float]:
@@ -100,7 +79,7 @@ def fuse(
     R_out[single] = R[first[single]]
     t_out[single] = t[first[single]]
     if np.any(~single):
-        R_out[~single] = _project(M[~single])
+        R_out[~single] = rotation.project(M[~single])
     return t_out, R_out, k_sum, t_sum
 
 
@@ -120,8 +99,8 @@ def pairwise_rotations(R_ij: np.ndarray, R_ji: np.ndarray) -> np.ndarray:
     I — always the case for realistic noise).
     """
     Rt = np.swapaxes
-    half = 0.5 * rotation_log(Rt(R_ij, -1, -2) @ Rt(R_ji, -1, -2))
-    return R_ij @ rotation_exp(half)
+    half = 0.5 * rotation.log(Rt(R_ij, -1, -2) @ Rt(R_ji, -1, -2))
+    return R_ij @ rotation.exp(half)
 
 
 def pairwise_translations(t_ij: np.ndarray, t_ji: np.ndarray, R_ij: np.ndarray) -> np.ndarray:
@@ -146,7 +125,7 @@ def pairwise_rotation_vectors(R_mine: np.ndarray, R_theirs: np.ndarray, lower: n
     lower = np.asarray(lower, dtype=bool)[:, None, None]
     first = np.where(lower, R_mine, R_theirs)
     second = np.where(lower, R_theirs, R_mine)
-    x = rotation_log(pairwise_rotations(first, second))
+    x = rotation.log(pairwise_rotations(first, second))
     return np.where(lower[:, :, 0], x, -x)
 
 
@@ -159,7 +138,7 @@ def pairwise_violation(graph: PoseGraph) -> dict[str, float]:
     index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(g.i, g.j))}
     rev = np.array([index[(int(b), int(a))] for a, b in zip(g.i, g.j)], dtype=np.int64)
     closure = g.R @ g.R[rev]
-    ang = np.linalg.norm(rotation_log(closure), axis=-1)
+    ang = np.linalg.norm(rotation.log(closure), axis=-1)
     trans = np.linalg.norm(g.t + np.einsum("kab,kb->ka", g.R, g.t[rev]), axis=-1)
     return {"pairwise_violation_t": float(trans.max(initial=0.0)), "pairwise_violation_x": float(ang.max(initial=0.0))}
 
@@ -184,7 +163,7 @@ def tree_poses(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     d = g.dimension
     t = np.zeros((g.n, d))
     R = np.tile(np.eye(d), (g.n, 1, 1))
-    x_meas = rotation_log(g.R)
+    x_meas = rotation.log(g.R)
     x = np.zeros((g.n, x_meas.shape[1]))
     depth = np.zeros(g.n, dtype=np.int64)
     for v in order[1:]:
@@ -215,7 +194,7 @@ def global_violation(graph: PoseGraph) -> dict[str, float | int]:
     Ru_T = np.swapaxes(R[g.i], -1, -2)
     pred_R = Ru_T @ R[g.j]
     pred_t = np.einsum("kab,kb->ka", Ru_T, t[g.j] - t[g.i])
-    ang = np.linalg.norm(rotation_log(np.swapaxes(g.R, -1, -2) @ pred_R), axis=-1)
+    ang = np.linalg.norm(rotation.log(np.swapaxes(g.R, -1, -2) @ pred_R), axis=-1)
     trans = np.linalg.norm(pred_t - g.t, axis=-1)
     undirected = len(np.unique(np.sort(np.stack([g.i, g.j], axis=1), axis=1), axis=0))
     return {"global_violation_t": float(trans.max(initial=0.0)), "global_violation_x": float(ang.max(initial=0.0)),
@@ -235,7 +214,7 @@ def yaw_windings(graph: PoseGraph) -> np.ndarray:
     g = fuse_graph(graph)
     _, _, x = tree_poses(g)
     _, parent = _spanning_tree(g.n, g.i, g.j)
-    xm = rotation_log(g.R)[:, 0]
+    xm = rotation.log(g.R)[:, 0]
     keep = (g.i < g.j) & (parent[g.j] != g.i) & (parent[g.i] != g.j)
     closure = x[g.i[keep], 0] + xm[keep] - x[g.j[keep], 0]
     return np.rint(closure / (2.0 * np.pi)).astype(np.int64)

@@ -34,16 +34,15 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.geometry import so3
+from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
+from swarmpose.geometry import rotation, so3
 from swarmpose.consensus.consistency import (
-    BROKEN_EDGE_FACTOR, CONSISTENCY_OPTIONS, fuse, pairwise_rotation_vectors, pairwise_rotations,
-    pairwise_translations, rotation_exp, rotation_log,
+    BROKEN_EDGE_FACTOR, fuse, pairwise_rotation_vectors, pairwise_rotations,
+    pairwise_translations,
 )
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph
 
-MODES = ("translation", "rotation", "pose")
-TRANSLATION_LAWS = ("21", "3a")
 
 
 class RawMeasurements(Protocol):
@@ -163,7 +162,7 @@ def build_local(
         t_theirs[row], R_theirs[row] = ft[0], fR[0]
 
     if consistency == "raw":
-        x_offset = rotation_log(R_mine)
+        x_offset = rotation.log(R_mine)
         t_offset = t_mine.copy()
     else:
         x_offset = pairwise_rotation_vectors(R_mine, R_theirs, neighbours > agent)
@@ -231,9 +230,9 @@ def velocities(
     t_dot = np.zeros_like(t_i)
     x_dot = np.zeros_like(x_i)
     if mode != "rotation":
-        R_i = rotation_exp(x_i)
+        R_i = rotation.exp(x_i)
         if law == "21":
-            theirs = rotate(rotation_exp(x_nb), local.t_theirs).sum(axis=0)
+            theirs = rotate(rotation.exp(x_nb), local.t_theirs).sum(axis=0)
             t_dot = (t_nb - t_i).sum(axis=0) + 0.5 * (theirs - R_i @ local.t_mine.sum(axis=0))
         else:
             t_dot = (t_nb - t_i).sum(axis=0) - R_i @ local.t_offset.sum(axis=0)
@@ -336,7 +335,7 @@ class StackedMeasurements:
 
         Law (21): ``δ_i = ½Σ_j (R̂_i t̃_ij − R̂_j t̃_ji)``; law (3a): ``δ_i = Σ_j R̂_i t̃'_ij``.
         """
-        R = rotation_exp(np.asarray(x, dtype=np.float64))
+        R = rotation.exp(np.asarray(x, dtype=np.float64))
         mine, offset = self._sums
         if law == "21":
             return 0.5 * (rotate(R, mine) - np.asarray(self._S @ rotate(R[self.neighbour], self.t_theirs)))
@@ -363,7 +362,7 @@ class StackedMeasurements:
         """The processed measurements ``(t̃'_ij, exp(x̃'_ij))`` as a graph, for the consistency checks."""
         m = len(self.agent)
         return PoseGraph(dimension=self.dimension, n=self.n, i=self.agent.copy(), j=self.neighbour.copy(),
-                         t=self.t_offset.copy(), R=rotation_exp(self.x_offset), kappa=np.ones(m), tau=np.ones(m))
+                         t=self.t_offset.copy(), R=rotation.exp(self.x_offset), kappa=np.ones(m), tau=np.ones(m))
 
 
 def stack(locals_: Sequence[LocalMeasurements], n: int | None = None) -> StackedMeasurements:

@@ -4,9 +4,8 @@ Every solver here reduces to SPD normal equations: reduced Laplacians (RS (21)�
 (13), ā (46)/(47)), the chordal system, and the PS system (56).  The PS pattern is fixed over
 the iterations, so its symbolic analysis (fill-reducing ordering, supernodes) is done once and
 only the numeric factorisation is repeated.  CHOLMOD's default, supernodal LLᵀ (BLAS-3 kernels
-on dense supernodes), is kept: the simplicial LDLᵀ is ~10× slower on the PS systems.
-``docs/solvers.md`` has the measurements behind the
-choice of CHOLMOD (cvxopt's wheel, supernodal) over cholespy, SuperLU, QDLDL and PARDISO.
+on dense supernodes), is kept over the simplicial LDLᵀ.  ``docs/solvers.md`` has the measurements
+behind that and behind the choice of CHOLMOD (cvxopt's wheel, supernodal) over cholespy, SuperLU, QDLDL and PARDISO.
 """
 
 from __future__ import annotations
@@ -31,8 +30,7 @@ class SparseCholesky:
     CHOLMOD's column-major view.  :meth:`refactor` takes a matrix with the same CSR structure
     (``indptr``/``indices``) and repeats the numeric factorisation only, reusing the ordering
     (CHOLMOD's AMD) and the supernodes; the values are copied into the existing CHOLMOD matrix
-    through a permutation computed once, which avoids rebuilding it from triplets (≈40 ms for
-    the 30 000-unknown torus system).
+    through a permutation computed once, which avoids rebuilding it from triplets.
     """
 
     def __init__(self, A: sp.spmatrix) -> None:

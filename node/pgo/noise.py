@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from swarmpose.geometry import so2, so3
+from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.geometry.pose import relative
@@ -37,10 +37,7 @@ def scale_noise(graph: PoseGraph, t_ref: np.ndarray, R_ref: np.ndarray, eta: flo
     """(58)/(59): the measurement noise relative to ``(t_ref, R_ref)`` scaled by ``eta``."""
     t_bar, R_bar = _noise_free(graph, t_ref, R_ref)
     noise = np.swapaxes(R_bar, 1, 2) @ graph.R
-    if graph.dimension == 3:
-        scaled = so3.exp(eta * so3.log(noise))
-    else:
-        scaled = so2.exp(eta * so2.log(noise))
+    scaled = rotation.exp(eta * rotation.log(noise))
     return _with_measurements(graph, t_bar + eta * (graph.t - t_bar), R_bar @ scaled)
 
 
@@ -61,8 +58,7 @@ def add_isotropic_noise(
         raise SwarmposeError("weights from the noise levels need both noise levels > 0 (or keep the information)")
     d, m = graph.dimension, graph.m
     t_base, R_base = (graph.t, graph.R) if reference is None else _noise_free(graph, *reference)
-    sampler = so3.isotropic_noise if d == 3 else so2.isotropic_noise
-    R_new = R_base @ sampler(rng, rotation_std, m)
+    R_new = R_base @ rotation.isotropic_noise(rng, d, rotation_std, m)
     t_new = t_base + rng.normal(0.0, translation_std, size=(m, d))
     noisy = _with_measurements(graph, t_new, R_new)
     if not set_weights:

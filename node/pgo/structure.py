@@ -6,7 +6,7 @@ diagonal entry is its max norm (Proposition 2) — the effective resistance from
 farthest pose.  (50): a complete graph on n + 1 vertices has ``ā = √(2/(n + 1))``.
 
 Exact methods, never the dense n×n inverse: for (47), selected inversion of the sparse Cholesky
-factor of 𝓛 (:func:`swarmpose.pgo.linalg.inverse_diagonal`, ≈1 s for n ≈ 10⁴, see
+factor of 𝓛 (:func:`swarmpose.pgo.linalg.inverse_diagonal`; its cost is measured in
 ``docs/solvers.md``); for (46), whose matrix is not an inverse, one factorisation of AᵀΩA and
 solves for the identity in column blocks, keeping ``diag(X_bᵀ·AᵀΩ²A·X_b)`` of each block
 (O(n·nnz) work, O(n·block) memory).

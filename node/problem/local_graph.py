@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csgraph
 
-from swarmpose.consensus.consistency import rotation_exp
+from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph, adjacency
 from swarmpose.problem.scenario import Scenario
@@ -176,4 +176,4 @@ def local_graph(scenario: Scenario, agent: int) -> LocalGraph:
     if agent not in set(owner.tolist()):
         raise SwarmposeError(f"{agent} is not an agent of scenario {scenario.name!r}")
     return build_local_graph(measurement_graph(scenario), owner, agent, scenario.initial_t,
-                             rotation_exp(scenario.initial_x))
+                             rotation.exp(scenario.initial_x))

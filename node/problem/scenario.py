@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from swarmpose.geometry import so2, so3
-from swarmpose.errors import GeometryError, InputError, SwarmposeError
+from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.geometry import rotation
+from swarmpose.problem.fields import Fields
 from swarmpose.problem.graph import PoseGraph, check_connected
 
 FORMAT = "swarmpose-scenario/1"
@@ -61,7 +62,7 @@ class Scenario:
     @property
     def rotation_dim(self) -> int:
         """Length of a rotation vector: 3 in 3-D, 1 (yaw) in 2-D."""
-        return 3 if self.dimension == 3 else 1
+        return rotation.rotation_dim(self.dimension)
 
     def agent_of(self, pose: int) -> int:
         """The agent that estimates ``pose``."""
@@ -123,67 +124,8 @@ def load_scenario(path: str | Path) -> Scenario:
     return scenario_from_dict(doc, path)
 
 
-class _Fields:
-    """Typed access to a JSON document that raises :class:`InputError` naming the field."""
-
-    def __init__(self, path: str) -> None:
-        self.path = path
-
-    def fail(self, where: str, what: str) -> InputError:
-        return InputError(self.path, None, f"{where}: {what}")
-
-    def integer(self, value: Any, where: str, low: int | None = None, high: int | None = None) -> int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(where, f"expected an integer, got {type(value).__name__}")
-        if (low is not None and value < low) or (high is not None and value > high):
-            allowed = f"[{low}, {high}]" if low is not None and high is not None else (
-                f"(must be ≥ {low})" if low is not None else f"(must be ≤ {high})")
-            raise self.fail(where, f"{value} is out of range {allowed}")
-        return value
-
-    def array(self, value: Any, where: str, shape: tuple[int, ...]) -> np.ndarray:
-        try:
-            arr = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise self.fail(where, f"expected numbers of shape {shape}") from None
-        if arr.shape != shape:
-            raise self.fail(where, f"has shape {arr.shape}, expected {shape}")
-        if not np.all(np.isfinite(arr)):
-            raise self.fail(where, "has a NaN or infinite entry")
-        return arr
-
-    def rotation(self, value: Any, where: str, d: int) -> np.ndarray:
-        R = self.array(value, where, (d, d))
-        try:
-            (so3 if d == 3 else so2).check_rotation(R, "matrix")
-        except GeometryError as exc:
-            raise self.fail(where, str(exc)) from None
-        return R
-
-    def listing(self, doc: dict[str, Any], key: str, length: int | None = None) -> list[Any]:
-        value = doc.get(key)
-        if not isinstance(value, list):
-            raise self.fail(key, f"expected a list, got {type(value).__name__}")
-        if length is not None and len(value) != length:
-            raise self.fail(key, f"has {len(value)} entries, expected {length}")
-        return value
-
-
-def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
-    """Validate a parsed scenario document and build a :class:`Scenario`."""
-    f = _Fields(path)
-    if not isinstance(doc, dict):
-        raise f.fail("document", "expected a JSON object")
-    if doc.get("format") != FORMAT:
-        raise f.fail("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
-    d = f.integer(doc.get("dimension"), "dimension", 2, 3)
-    n = f.integer(doc.get("poses"), "poses", 1)
-    rd = 3 if d == 3 else 1
-    name = doc.get("name", "")
-    if not isinstance(name, str):
-        raise f.fail("name", "expected a string")
-    seed = f.integer(doc.get("seed", 0), "seed")
-
+def _edges(f: Fields, doc: dict[str, Any], n: int) -> np.ndarray:
+    """``edges``: undirected pairs ``i < j`` of pose ids, each pair once."""
     raw_edges = f.listing(doc, "edges")
     edges = np.zeros((len(raw_edges), 2), dtype=np.int64)
     for k, e in enumerate(raw_edges):
@@ -196,16 +138,18 @@ def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
         edges[k] = (a, b)
     if len({(int(a), int(b)) for a, b in edges}) != len(edges):
         raise f.fail("edges", "lists a pair twice")
-    edge_set = {(int(a), int(b)) for a, b in edges}
+    return edges
 
+
+def _measurements(f: Fields, doc: dict[str, Any], n: int, d: int,
+                  edge_set: set[tuple[int, int]]) -> tuple[PoseGraph, np.ndarray]:
+    """``measurements``: directed relative poses of edges, every edge measured both ways; and the
+    ``derived`` flags."""
     raw_meas = f.listing(doc, "measurements")
     m = len(raw_meas)
-    mi = np.zeros(m, dtype=np.int64)
-    mj = np.zeros(m, dtype=np.int64)
-    mt = np.zeros((m, d))
-    mR = np.zeros((m, d, d))
-    kappa = np.ones(m)
-    tau = np.ones(m)
+    mi, mj = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
+    mt, mR = np.zeros((m, d)), np.zeros((m, d, d))
+    weights = {"kappa": np.ones(m), "tau": np.ones(m)}
     derived = np.zeros(m, dtype=bool)
     for k, entry in enumerate(raw_meas):
         where = f"measurements[{k}]"
@@ -218,65 +162,71 @@ def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
         mi[k], mj[k] = a, b
         mt[k] = f.array(entry.get("t"), f"{where}.t", (d,))
         mR[k] = f.rotation(entry.get("R"), f"{where}.R", d)
-        for key, target in (("kappa", kappa), ("tau", tau)):
+        for key, target in weights.items():
             if key in entry:
-                w = f.array(entry[key], f"{where}.{key}", ())
-                if w <= 0:
-                    raise f.fail(f"{where}.{key}", "must be positive")
-                target[k] = float(w)
+                target[k] = f.weight(entry[key], f"{where}.{key}")
         derived[k] = bool(entry.get("derived", False))
-    measured = set(zip(mi.tolist(), mj.tolist()))
+    measured = set(zip(mi.tolist(), mj.tolist(), strict=True))
     for a, b in edge_set:
         for u, v in ((a, b), (b, a)):
             if (u, v) not in measured:
                 raise f.fail("measurements", f"edge [{a}, {b}] has no measurement from {u} to {v}")
+    graph = PoseGraph(dimension=d, n=n, i=mi, j=mj, t=mt, R=mR, kappa=weights["kappa"], tau=weights["tau"])
+    return graph, derived
 
-    initial = f.listing(doc, "initial", n)
-    it = np.zeros((n, d))
-    ix = np.zeros((n, rd))
-    for k, entry in enumerate(initial):
+
+def _initial(f: Fields, doc: dict[str, Any], n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """``initial``: every pose's start ``t`` and rotation vector ``x``."""
+    rd = rotation.rotation_dim(d)
+    it, ix = np.zeros((n, d)), np.zeros((n, rd))
+    for k, entry in enumerate(f.listing(doc, "initial", n)):
         if not isinstance(entry, dict):
             raise f.fail(f"initial[{k}]", "expected an object")
         it[k] = f.array(entry.get("t"), f"initial[{k}].t", (d,))
         ix[k] = f.array(entry.get("x"), f"initial[{k}].x", (rd,))
+    return it, ix
 
-    truth_t = truth_R = None
-    if doc.get("truth") is not None:
-        truth = f.listing(doc, "truth", n)
-        truth_t = np.zeros((n, d))
-        truth_R = np.zeros((n, d, d))
-        for k, entry in enumerate(truth):
-            if not isinstance(entry, dict):
-                raise f.fail(f"truth[{k}]", "expected an object")
-            truth_t[k] = f.array(entry.get("t"), f"truth[{k}].t", (d,))
-            truth_R[k] = f.rotation(entry.get("R"), f"truth[{k}].R", d)
 
+def _truth(f: Fields, doc: dict[str, Any], n: int, d: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """``truth``: every pose's true ``(t, R)``, or None."""
+    if doc.get("truth") is None:
+        return None, None
+    truth_t, truth_R = np.zeros((n, d)), np.zeros((n, d, d))
+    for k, entry in enumerate(f.listing(doc, "truth", n)):
+        if not isinstance(entry, dict):
+            raise f.fail(f"truth[{k}]", "expected an object")
+        truth_t[k] = f.array(entry.get("t"), f"truth[{k}].t", (d,))
+        truth_R[k] = f.rotation(entry.get("R"), f"truth[{k}].R", d)
+    return truth_t, truth_R
+
+
+def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario document and build a :class:`Scenario`."""
+    f = Fields(path)
+    if not isinstance(doc, dict):
+        raise f.fail("document", "expected a JSON object")
+    if doc.get("format") != FORMAT:
+        raise f.fail("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
+    d = f.integer(doc.get("dimension"), "dimension", 2, 3)
+    n = f.integer(doc.get("poses"), "poses", 1)
+    name = f.string(doc, "name")
+    seed = f.integer(doc.get("seed", 0), "seed")
+    edges = _edges(f, doc, n)
+    graph, derived = _measurements(f, doc, n, d, {(int(a), int(b)) for a, b in edges})
+    initial_t, initial_x = _initial(f, doc, n, d)
+    truth_t, truth_R = _truth(f, doc, n, d)
     owner = None
     if doc.get("owner") is not None:
         raw_owner = f.listing(doc, "owner", n)
         owner = np.array([f.integer(a, f"owner[{k}]", 0) for k, a in enumerate(raw_owner)], dtype=np.int64)
-
     for key in ("noise", "parameters"):
         if not isinstance(doc.get(key, {}), dict):
             raise f.fail(key, "expected an object")
-
-    graph = PoseGraph(dimension=d, n=n, i=mi, j=mj, t=mt, R=mR, kappa=kappa, tau=tau)
     try:
         check_connected(n, edges[:, 0], edges[:, 1])
     except SwarmposeError as exc:
         raise f.fail("edges", str(exc)) from None
-    return Scenario(
-        name=name,
-        seed=seed,
-        dimension=d,
-        measurements=graph,
-        edges=edges,
-        initial_t=it,
-        initial_x=ix,
-        owner=owner,
-        truth_t=truth_t,
-        truth_R=truth_R,
-        derived=derived if derived.any() else None,
-        noise=dict(doc.get("noise", {})),
-        parameters=dict(doc.get("parameters", {})),
-    )
+    return Scenario(name=name, seed=seed, dimension=d, measurements=graph, edges=edges, initial_t=initial_t,
+                    initial_x=initial_x, owner=owner, truth_t=truth_t, truth_R=truth_R,
+                    derived=derived if derived.any() else None, noise=dict(doc.get("noise", {})),
+                    parameters=dict(doc.get("parameters", {})))

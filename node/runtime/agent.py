@@ -71,8 +71,8 @@ def delay_damping(latest: dict[int, Any], interval_s: float) -> float:
 
 
 @dataclass
-class AgentOptions:
-    """Run-time options of an agent process (the CLI flags)."""
+class RuntimeOptions:
+    """Run-time options of an agent process: where it connects, how fast it runs, its faults."""
 
     namespace: str = "default"
     connect: list[str] = field(default_factory=list)
@@ -91,7 +91,7 @@ class AgentOptions:
 class Agent:
     """One agent: transport, handshake and the asynchronous update loop around an estimator."""
 
-    def __init__(self, estimator: Estimator, options: AgentOptions) -> None:
+    def __init__(self, estimator: Estimator, options: RuntimeOptions) -> None:
         self.estimator = estimator
         self.options = options
         self.prefix = zconfig.namespace_prefix(options.namespace)
@@ -102,10 +102,14 @@ class Agent:
         self.iteration = 0
         self.phase = "handshake"
         self.resumed_from: int | None = None
-        self.stop = threading.Event()
+        self.stopping = threading.Event()  # set by stop(), a signal or the parent's exit
         self._news = threading.Event()  # set when a neighbour's state is accepted
         self._rate = 0.0
         self._meas_payload = estimator.meas_payload()
+
+    def stop(self) -> None:
+        """Ask :meth:`run` to return (safe from any thread, or a signal handler)."""
+        self.stopping.set()
 
     # -- Zenoh callbacks ----------------------------------------------------------------
     def _on_state(self, j: int, sample: zenoh.Sample) -> None:
@@ -129,7 +133,7 @@ class Agent:
         if payload is not None:
             query.reply(f"{self.prefix}/agent/{j}/state", payload)
 
-    def status(self) -> dict:
+    def status(self) -> dict[str, Any]:
         """What ``status`` serves: iteration, rate, neighbours heard and stale, counters."""
         counters = self.table.counters()
         counters["injected_loss"] = self.options.faults.injected_drops
@@ -168,16 +172,16 @@ class Agent:
     def handshake(self, session: zenoh.Session, publish: Callable[[], None]) -> bool:
         """Query every neighbour's raw measurements until all have answered (any start order)."""
         pending = set(self.neighbours) if self.estimator.handshake else set()
-        answers: dict[int, wire.MeasurementSet] = {}
+        answers: dict[int, Any] = {}
         deadline = time.monotonic() + self.options.handshake_timeout_s
-        while pending and not self.stop.is_set():
+        while pending and not self.stopping.is_set():
             # Ask every silent neighbour at once; each reply handler is drained afterwards.
             queries = {j: session.get(f"{self.prefix}/agent/{j}/meas", timeout=1.0) for j in sorted(pending)}
             for j, replies in queries.items():
                 for reply in replies:
                     if reply.ok is None:
                         continue
-                    msg = wire.decode_measurements(reply.ok.payload.to_bytes(), j)
+                    msg = self.estimator.decode_measurements(reply.ok.payload.to_bytes(), j)
                     if isinstance(msg, wire.Rejected):
                         self.table.count_drop(f"meas_{msg.reason}")
                     else:
@@ -189,7 +193,7 @@ class Agent:
                     f"agent {self.me}: neighbours {sorted(pending)} did not answer the start-up round "
                     f"within {self.options.handshake_timeout_s:g} s")
             if pending:
-                self.stop.wait(HANDSHAKE_RETRY_S)
+                self.stopping.wait(HANDSHAKE_RETRY_S)
         if pending:
             return False
         self.estimator.start(answers)
@@ -225,7 +229,7 @@ class Agent:
             try:
                 if self.options.resume:
                     self.resume(session)
-                if self.handshake(session, publish) and not self.stop.is_set():
+                if self.handshake(session, publish) and not self.stopping.is_set():
                     self.phase = "running"
                     self._loop(publish, telemetry)
             finally:
@@ -255,13 +259,13 @@ class Agent:
         paused = False
         interval = period or IDLE_WAIT_S
         last_step = time.perf_counter()
-        while not self.stop.is_set():
+        while not self.stopping.is_set():
             for j, payload in opts.faults.due():
                 self.table.offer(j, payload)
             if opts.pause is not None and not paused and self.iteration >= opts.pause.after:
                 paused = True
                 self.phase = "paused"
-                if self.stop.wait(opts.pause.seconds):
+                if self.stopping.wait(opts.pause.seconds):
                     break
                 self.phase = "running"
                 next_tick = time.monotonic()
@@ -293,7 +297,7 @@ class Agent:
             next_tick += period
             delay = next_tick - now
             if delay > 0:
-                self.stop.wait(delay)
+                self.stopping.wait(delay)
             elif not stepped:
                 next_tick = now
                 # nothing new: sleep until a neighbour's state arrives (held-back faulty deliveries

@@ -1,9 +1,9 @@
 """The interface between the agent's transport loop and a distributed estimator.
 
-The agent process (``swarmpose.runtime.agent``) owns the network: it runs the start-up round, keeps
-the latest state of every neighbour (validated, replays dropped) and publishes.  An
+The agent process (:mod:`swarmpose.runtime.agent`) owns the network: it runs the start-up round,
+keeps the latest state of every neighbour (validated, replays dropped) and publishes.  An
 estimator owns the maths and its message format, so another estimator plugs in without
-touching the transport.  Every state message type has ``inc``, ``k`` and ``stamp``
+touching the transport (:mod:`swarmpose.families`).  Every state message type has ``inc``, ``k`` and ``stamp``
 (incarnation, iteration, sender's clock), which the transport's replay rule uses.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Protocol
 
-from swarmpose.runtime.wire import MeasurementSet, Rejected
+from swarmpose.runtime.wire import Rejected
 
 
 class Estimator(Protocol):
@@ -28,6 +28,9 @@ class Estimator(Protocol):
     def decode_state(self, payload: bytes, key_id: int) -> Any | Rejected:
         """Validate a neighbour's (or, when resuming, its own) state payload."""
 
+    def decode_measurements(self, payload: bytes, key_id: int) -> Any | Rejected:
+        """Validate a neighbour's ``meas`` reply (the start-up round, when ``handshake``)."""
+
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
         """The state message to publish now."""
 
@@ -37,7 +40,7 @@ class Estimator(Protocol):
     def estimate_payload(self) -> bytes | None:
         """What the ``estimate`` queryable serves (all own poses), or None when the state has them."""
 
-    def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
+    def start(self, neighbour_measurements: Mapping[int, Any]) -> None:
         """Prepare the update law (with the neighbours' measurements when ``handshake``)."""
 
     def resume(self, own_state: Any) -> None:

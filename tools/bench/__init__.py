@@ -1,1 +1,1 @@
-"""TODO"""
+"""Benchmarks (``swarmpose bench …``): each a typed options object and a function returning its JSON document."""

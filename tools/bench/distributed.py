@@ -10,49 +10,52 @@ side by side, with the error to ground truth.
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.gauss_newton.options import METHODS, GaussNewtonOptions
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.flags import flag
+from swarmpose.runtime.settings import AgentSettings
+from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR, bytes_received
+from swarmpose.tools.bench.runtime import parse_sizes
+from swarmpose.tools.launch.spawn import SpawnOptions, spawn
 from swarmpose.tools.scenarios import generators
-from swarmpose.runtime.main import DEFAULT_RATE_HZ
-from swarmpose.runtime.families import GN_METHODS
-from swarmpose.tools.bench.measures import bytes_received
-from swarmpose.tools.commands.spawn import spawn, spawn_options
 
 DATASETS = ("parking-garage.g2o", "sphere2500.g2o", "torus3D.g2o")
-DEFAULT_DATASETS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "datasets"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("distributed", help="gauss-newton agent processes on benchmark graphs and small teams")
-    p.add_argument("--datasets", default=str(DEFAULT_DATASETS_DIR), metavar="DIR")
-    p.add_argument("--graphs", default=",".join(DATASETS), help="comma-separated g2o files in DIR")
-    p.add_argument("--agents", default="4,8,16", help="comma-separated splits")
-    p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="time budget per run")
-    p.add_argument("--gn-method", choices=GN_METHODS, default="two-level",
-                   help="the gauss-newton method of the dataset runs and teams (block: barrier-free updates)")
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
-                   help="agent update rate (default: 100 for block, 0 = as fast as messages come for two-level)")
-    p.add_argument("--skip-datasets", action="store_true", help="only the small teams")
-    p.add_argument("--skip-teams", action="store_true", help="only the dataset splits")
-    p.add_argument("--json", default=None, metavar="PATH")
-    p.set_defaults(func=run)
+@dataclass(frozen=True)
+class DistributedBench:
+    """``bench distributed``: which graphs and splits, the method, rate, tolerance and budget."""
+
+    datasets: str = flag(str(DEFAULT_DATASETS_DIR), "--datasets", "folder of the g2o files", metavar="DIR")
+    graphs: str = flag(",".join(DATASETS), "--graphs", "comma-separated g2o files in DIR")
+    agents: str = flag("4,8,16", "--agents", "comma-separated splits")
+    tol: float = flag(1e-6, "--tol", "converged when the relative cost gap is below TOL")
+    timeout: float = flag(600.0, "--timeout", "time budget per run", metavar="S")
+    gn_method: str = flag("two-level", "--gn-method", "the gauss-newton method of the dataset runs and teams "
+                          "(block: barrier-free updates)", choices=METHODS)
+    rate: float | None = flag(None, "--rate", "agent update rate (default: 100 for block, 0 = as fast as "
+                              "messages come for two-level)", metavar="HZ")
+    skip_datasets: bool = flag(False, "--skip-datasets", "only the small teams", switch=True)
+    skip_teams: bool = flag(False, "--skip-teams", "only the dataset splits", switch=True)
 
 
-def _run(path: Path, workdir: Path, estimator: str, args: argparse.Namespace) -> dict:
+def _run(path: Path, workdir: Path, estimator: str, options: DistributedBench) -> dict[str, Any]:
     ns = f"bd{len(list(workdir.glob('logs-*')))}"
-    method = args.gn_method if estimator == "gauss-newton" else "block"
-    rate = args.rate if args.rate is not None else (0.0 if method == "two-level" else DEFAULT_RATE_HZ)
-    spawn_args = spawn_options(namespace=ns, logs=str(workdir / f"logs-{ns}"), estimator=estimator, rate=rate,
-                               gn_method=method, tol=args.tol, timeout=args.timeout)
+    method = options.gn_method if estimator == "gauss-newton" else "block"
+    family_options = GaussNewtonOptions(gn_method=method) if estimator == "gauss-newton" else None
+    agent = AgentSettings(estimator=estimator, family_options=family_options, rate=options.rate)
+    rate = agent.rate_hz()
     try:
-        code, report = spawn(str(path), spawn_args, dashboard=False, json_path=None)
+        result = spawn(str(path), SpawnOptions(namespace=ns, logs=str(workdir / f"logs-{ns}"), tol=options.tol,
+                                               timeout_s=options.timeout, agent=agent))
+        code, report = result.exit_code, result.report
     except SwarmposeError as exc:  # an agent failed: record it, go on with the other cases
         return {"estimator": estimator, "converged": False, "error": str(exc)}
     start = report.get("first_all_alive_s") or 0.0
@@ -69,32 +72,31 @@ def _run(path: Path, workdir: Path, estimator: str, args: argparse.Namespace) ->
     }
 
 
-def run(args: argparse.Namespace) -> int:
-    results: dict[str, list] = {"datasets": [], "teams": []}
+def bench_distributed(options: DistributedBench,
+                      progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """The dataset splits, then the small one-pose teams with both estimators; ``progress(row)`` after each."""
+    results: dict[str, list[dict[str, Any]]] = {"datasets": [], "teams": []}
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-distributed-") as tmp:
         workdir = Path(tmp)
-        if not args.skip_datasets:
-            for name in (g.strip() for g in args.graphs.split(",") if g.strip()):
-                source = Path(args.datasets) / name
-                for k in (int(a) for a in args.agents.split(",")):
+        if not options.skip_datasets:
+            for name in (g.strip() for g in options.graphs.split(",") if g.strip()):
+                source = Path(options.datasets) / name
+                for k in parse_sizes(options.agents, "--agents"):
                     path = workdir / f"{source.stem}-{k}.json"
                     save_scenario(generators.from_g2o(source, agents=k), path)
-                    row = {"dataset": name, **_run(path, workdir, "gauss-newton", args)}
+                    row = {"dataset": name, **_run(path, workdir, "gauss-newton", options)}
                     results["datasets"].append(row)
-                    print(json.dumps(row)[:400], file=sys.stderr, flush=True)
-        teams = () if args.skip_teams else (
+                    if progress is not None:
+                        progress(row)
+        teams = () if options.skip_teams else (
             ("paper-ring-5", generators.paper_ring(5, seed=1)),
             ("random-geometric-12", generators.random_geometric(12, seed=4, noise_t=0.05, noise_r_deg=2.0)))
         for label, scenario in teams:
             path = workdir / f"{label}.json"
             save_scenario(scenario, path)
             for estimator in ("consensus", "gauss-newton"):
-                row = {"team": label, **_run(path, workdir, estimator, args)}
+                row = {"team": label, **_run(path, workdir, estimator, options)}
                 results["teams"].append(row)
-                print(json.dumps(row)[:600], file=sys.stderr, flush=True)
-    text = json.dumps({"benchmark": "distributed", "tol": args.tol, "timeout_s": args.timeout, **results}, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    else:
-        print(text)
-    return 0
+                if progress is not None:
+                    progress(row)
+    return {"benchmark": "distributed", "tol": options.tol, "timeout_s": options.timeout, **results}

@@ -9,15 +9,19 @@ to the fault-free run of the same scenario in the same invocation.
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
-import sys
 import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.flags import flag
+from swarmpose.runtime.settings import AgentSettings, FaultSettings
+from swarmpose.tools.launch.spawn import SpawnOptions, spawn
 from swarmpose.tools.scenarios import generators
-from swarmpose.tools.commands.spawn import spawn, spawn_options
 
 KILL_RESTART = [{"at": 1.0, "action": "kill", "agent": 3}, {"at": 1.0, "action": "kill", "agent": 11},
                 {"at": 3.0, "action": "restart", "agent": 3}, {"at": 3.0, "action": "restart", "agent": 11}]
@@ -32,26 +36,29 @@ CASES = (
 )
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("faults", help="time to converge under loss, delay, crashes and a router restart")
-    p.add_argument("--agents", type=int, default=20)
-    p.add_argument("--seed", type=int, default=3)
-    p.add_argument("--rate", type=float, default=50.0, metavar="HZ")
-    p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--timeout", type=float, default=240.0, metavar="S", help="per case")
-    p.add_argument("--json", default=None, metavar="PATH")
-    p.set_defaults(func=run)
+@dataclass(frozen=True)
+class FaultsBench:
+    """``bench faults``: the team size, scenario seed, agent rate, tolerance and budget per case."""
+
+    agents: int = flag(20, "--agents", "team size (random-geometric)")
+    seed: int = flag(3, "--seed", "seed of the scenario and of the injected faults")
+    rate: float = flag(50.0, "--rate", "agent rate", metavar="HZ")
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
+    timeout: float = flag(240.0, "--timeout", "time budget per case", metavar="S")
 
 
-def _case(path: Path, workdir: Path, name: str, flags: dict, schedule: list | None, args: argparse.Namespace) -> dict:
+def _case(path: Path, workdir: Path, name: str, faults_set: dict[str, Any], schedule: list[dict[str, Any]] | None,
+          options: FaultsBench) -> dict[str, Any]:
     faults = None
     if schedule is not None:
         faults = workdir / f"faults-{len(list(workdir.iterdir()))}.json"
         faults.write_text(json.dumps(schedule))
     ns = "bf" + "".join(c for c in name if c.isalnum())
-    spawn_args = spawn_options(namespace=ns, logs=str(workdir / f"logs-{ns}"), rate=args.rate, tol=args.tol,
-                               timeout=args.timeout, faults=str(faults) if faults else None, seed=args.seed, **flags)
-    code, report = spawn(str(path), spawn_args, dashboard=False, json_path=None)
+    agent = AgentSettings(rate=options.rate, faults=dataclasses.replace(FaultSettings(), **faults_set))
+    result = spawn(str(path), SpawnOptions(namespace=ns, logs=str(workdir / f"logs-{ns}"), tol=options.tol,
+                                           timeout_s=options.timeout, faults=str(faults) if faults else None,
+                                           seed=options.seed, agent=agent))
+    code, report = result.exit_code, result.report
     begin = report["first_all_alive_s"]
     seconds = report["verdict_s"] - begin if report["converged"] and begin is not None else None
     return {"case": name, "converged": report["converged"], "exit_code": code, "seconds_to_converge": seconds,
@@ -59,25 +66,21 @@ def _case(path: Path, workdir: Path, name: str, flags: dict, schedule: list | No
             "messages": report["messages"], "faults_applied": report.get("faults_applied", [])}
 
 
-def run(args: argparse.Namespace) -> int:
+def bench_faults(options: FaultsBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Every case of :data:`CASES` on one scenario; ``progress(row)`` after each."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-faults-") as tmp:
         workdir = Path(tmp)
         path = workdir / "scenario.json"
-        save_scenario(generators.random_geometric(args.agents, seed=args.seed), path)
-        for name, flags, schedule in CASES:
-            row = _case(path, workdir, name, flags, schedule, args)
+        save_scenario(generators.random_geometric(options.agents, seed=options.seed), path)
+        for name, faults_set, schedule in CASES:
+            row = _case(path, workdir, name, faults_set, schedule, options)
             rows.append(row)
-            print(json.dumps({k: row[k] for k in ("case", "converged", "seconds_to_converge", "iterations_median")}),
-                  file=sys.stderr, flush=True)
+            if progress is not None:
+                progress({k: row[k] for k in ("case", "converged", "seconds_to_converge", "iterations_median")})
     base = rows[0]["seconds_to_converge"]
     for row in rows:
         s = row["seconds_to_converge"]
         row["ratio_to_fault_free"] = s / base if s is not None and base else None
-    out = {"benchmark": "faults", "agents": args.agents, "rate_hz": args.rate, "tol": args.tol, "results": rows}
-    text = json.dumps(out, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    else:
-        print(text)
-    return 0 if all(r["converged"] for r in rows) else 1
+    return {"benchmark": "faults", "agents": options.agents, "rate_hz": options.rate, "tol": options.tol,
+            "results": rows}

@@ -6,6 +6,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+# ../shared/datasets beside the repository (the benchmark graphs of the shared workspace).
+DEFAULT_DATASETS_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "datasets"
+
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 

@@ -12,25 +12,28 @@ agents are dropped (README, "Runtime benchmark").
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from swarmpose.consensus.problem import build_problem
+from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import save_scenario
-from swarmpose.tools.scenarios import generators
+from swarmpose.runtime.flags import flag
+from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import bytes_received, cpu_seconds, messages_per_s, pss_mib
-from swarmpose.tools.commands.spawn import spawn, spawn_options
 from swarmpose.tools.launch.processes import ProcessGroup
-from swarmpose.tools.simulation.consensus import build_problem, run_sync
+from swarmpose.tools.launch.spawn import SpawnOptions, spawn
+from swarmpose.tools.scenarios import generators
+from swarmpose.tools.simulation.consensus import run_sync
 
-# --rate auto: agents × rate ≤ this many updates/s, capped at 100 Hz.  100 agents on 2 cores:
-# 5 Hz converged 102 s after all alive (ratio 0.57), 10 Hz 262 s (ratio 2.9, the box saturated),
-# 20 Hz crawled (rates 0.8–12 Hz by degree).
+# --rate auto: agents × rate ≤ this many updates/s, capped at 100 Hz (what a 2-core host sustains:
+# README, "Runtime benchmark").
 AUTO_UPDATES_PER_S = 500.0
 MAX_AUTO_RATE_HZ = 100.0
 
@@ -40,27 +43,43 @@ def auto_rate(agents: int) -> float:
     return min(MAX_AUTO_RATE_HZ, AUTO_UPDATES_PER_S / agents)
 
 
-def _rate(text: str) -> float | None:
-    if text == "auto":
-        return None
-    value = float(text)
-    if not value >= 0:
-        raise argparse.ArgumentTypeError(f"--rate must be 'auto' or ≥ 0, got {text}")
-    return value
+@dataclass(frozen=True)
+class RuntimeBench:
+    """``bench runtime``: the team sizes, scenario seed, rate (None: auto), tolerance, budget and lease."""
+
+    agents: str = flag("5,20,50,100", "--agents", "comma-separated team sizes")
+    seed: int = flag(1, "--seed", "seed of the random-geometric scenarios")
+    rate: str = flag("auto", "--rate", "agent rate in Hz, or auto: min(100, 500/agents) Hz, what a 2-core machine "
+                     "sustains", metavar="HZ|auto")
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
+    timeout: float = flag(300.0, "--timeout", "time budget per team size", metavar="S")
+    lease_ms: int = flag(5000, "--lease-ms", "Zenoh link lease of router, agents and observer; 1000 expires on a "
+                         "saturated 2-core host")
+
+    def sizes(self) -> list[int]:
+        return parse_sizes(self.agents, "--agents")
+
+    def rate_for(self, agents: int) -> float:
+        if self.rate == "auto":
+            return auto_rate(agents)
+        try:
+            value = float(self.rate)
+        except ValueError:
+            raise SwarmposeError(f"--rate must be 'auto' or a number ≥ 0, got {self.rate!r}") from None
+        if not value >= 0:
+            raise SwarmposeError(f"--rate must be 'auto' or a number ≥ 0, got {self.rate!r}")
+        return value
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("runtime", help="agent processes over Zenoh: time to converge, messages, CPU, memory")
-    p.add_argument("--agents", default="5,20,50,100", help="comma-separated team sizes")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--rate", type=_rate, default=None, metavar="HZ|auto",
-                   help="agent rate; auto (default): min(100, 500/agents) Hz, what this 2-core machine sustains")
-    p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--timeout", type=float, default=300.0, metavar="S", help="per team size")
-    p.add_argument("--lease-ms", type=int, default=5000,
-                   help="Zenoh link lease of router, agents and observer; 1000 expires on a saturated 2-core host")
-    p.add_argument("--json", default=None, metavar="PATH")
-    p.set_defaults(func=run)
+def parse_sizes(text: str, flag_name: str) -> list[int]:
+    """Comma-separated positive integers (team sizes, splits)."""
+    try:
+        sizes = [int(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise SwarmposeError(f"{flag_name} {text!r}: expected comma-separated integers") from None
+    if not sizes or min(sizes) < 1:
+        raise SwarmposeError(f"{flag_name} {text!r}: expected comma-separated integers ≥ 1")
+    return sizes
 
 
 def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, lease_ms: int,
@@ -79,10 +98,11 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
                 samples["cpu"].append(cpu_seconds(child.popen.pid))
                 samples["pss"].append(pss_mib(child.popen.pid))
 
-    args = spawn_options(namespace=f"bench{agents}", logs=str(workdir / f"logs{agents}"), rate=rate, tol=tol,
-                         timeout=timeout, lease_ms=lease_ms)
+    options = SpawnOptions(namespace=f"bench{agents}", logs=str(workdir / f"logs{agents}"), tol=tol, timeout_s=timeout,
+                           agent=AgentSettings(rate=rate, lease_ms=lease_ms))
     launched = time.monotonic()
-    code, report = spawn(str(path), args, dashboard=False, json_path=None, before_stop=sample)
+    result = spawn(str(path), options, before_stop=sample)
+    code, report = result.exit_code, result.report
     wall = time.monotonic() - launched
     msgs = report["messages"]
     median_iter = report["iterations"]["median"]
@@ -109,19 +129,16 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
     }
 
 
-def run(args: argparse.Namespace) -> int:
-    sizes = [int(s) for s in args.agents.split(",") if s.strip()]
+def bench_runtime(options: RuntimeBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Every team size of ``options`` in turn; ``progress(row)`` after each."""
     rows = []
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-") as tmp:
-        for n in sizes:
-            rate = auto_rate(n) if args.rate is None else args.rate
-            row = bench_size(n, args.seed, rate, args.tol, args.timeout, args.lease_ms, Path(tmp))
+        for n in options.sizes():
+            row = bench_size(n, options.seed, options.rate_for(n), options.tol, options.timeout, options.lease_ms,
+                             Path(tmp))
             rows.append(row)
-            print(json.dumps(row), file=sys.stderr, flush=True)
-    out = {"benchmark": "runtime", "tol": args.tol, "rate_hz": "auto" if args.rate is None else args.rate, "lease_ms": args.lease_ms, "results": rows}
-    text = json.dumps(out, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    else:
-        print(text)
-    return 0 if all(r["converged"] for r in rows) else 1
+            if progress is not None:
+                progress(row)
+    rate: str | float = "auto" if options.rate == "auto" else options.rate_for(0)
+    return {"benchmark": "runtime", "tol": options.tol, "rate_hz": rate, "lease_ms": options.lease_ms,
+            "results": rows}

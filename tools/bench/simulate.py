@@ -11,32 +11,34 @@
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from swarmpose.consensus.problem import build_problem
 from swarmpose.problem.graph import laplacian_extremes
+from swarmpose.runtime.flags import flag
 from swarmpose.tools.scenarios.generators import PAPER_NOISE_R_DEG, PAPER_NOISE_T, paper_ring, random_geometric
-from swarmpose.tools.simulation.consensus import build_problem, error_to_truth, run_sync
+from swarmpose.tools.simulation.consensus import error_to_truth, run_sync
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="consensus simulator: 1000-agent scale run, or error-to-truth table")
-    p.add_argument("study", choices=["scale", "accuracy"])
-    p.add_argument("--agents", type=int, default=1000, help="scale: number of agents")
-    p.add_argument("--seed", type=int, default=0, help="scale: scenario seed")
-    p.add_argument("--spread", type=float, default=20.0, metavar="DEG",
-                   help="scale: orientations within DEG of a common frame for rotation/pose (0 = uniform)")
-    p.add_argument("--modes", default="translation,rotation,pose", help="scale: comma-separated modes")
-    p.add_argument("--tol", type=float, default=1e-6, help="scale: relative distance to reach")
-    p.add_argument("--steps", type=int, default=20000, help="scale: iteration budget")
-    p.add_argument("--seeds", type=int, default=20, help="accuracy: seeds per row")
-    p.add_argument("--json", default=None, metavar="PATH")
-    p.set_defaults(func=_run)
+STUDIES = ("scale", "accuracy")
+
+
+@dataclass(frozen=True)
+class SimulateBench:
+    """``bench simulate``: the scale run's team and stopping rule, and the accuracy table's seeds."""
+
+    agents: int = flag(1000, "--agents", "scale: number of agents")
+    seed: int = flag(0, "--seed", "scale: scenario seed")
+    spread: float = flag(20.0, "--spread", "scale: orientations within DEG of a common frame for rotation/pose "
+                         "(0 = uniform)", metavar="DEG")
+    modes: str = flag("translation,rotation,pose", "--modes", "scale: comma-separated modes")
+    tol: float = flag(1e-6, "--tol", "scale: relative distance to reach")
+    steps: int = flag(20000, "--steps", "scale: iteration budget")
+    seeds: int = flag(20, "--seeds", "accuracy: seeds per row")
 
 
 def scale(agents: int, seed: int, spread: float | None, modes: list[str], tol: float, steps: int) -> dict[str, Any]:
@@ -83,22 +85,9 @@ def accuracy(seeds: int) -> list[dict[str, Any]]:
     return rows
 
 
-def _run(args: argparse.Namespace) -> int:
-    if args.study == "scale":
-        modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-        doc: Any = scale(args.agents, args.seed, args.spread or None, modes, args.tol, args.steps)
-        for r in doc["runs"]:
-            print(f"{r['mode']:>11}: {'converged' if r['converged'] else 'NOT converged'} to {r['distance']:.2e} "
-                  f"in {r['iterations']} iterations, {r['seconds']:.1f} s (setup {r['setup_seconds']:.1f} s; "
-                  f"ε = {r['step_size']:.4g}, λ₂ = {r['lambda2']:.3g}, λmax = {r['lambda_max']:.3g}, "
-                  f"predicted ≈ {r['predicted_iterations']:.0f})")
-    else:
-        doc = accuracy(args.seeds)
-        print("noise  orientations  x̂(0)   converged  rot°    trans m  rel-rot°  meas rel-rot°")
-        for r in doc:
-            print(f"{r['noise']:<6} {r['orientations']:<13} {r['initial_x']:<6} {r['converged']:>9}  "
-                  f"{r['rotation_deg']:<7.3g} {r['translation_m']:<8.3g} {r['relative_rotation_deg']:<9.3g} "
-                  f"{r['measurement_relative_rotation_deg']:.3g}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
-    return 0
+def bench_simulate(study: str, options: SimulateBench) -> Any:
+    """The ``scale`` runs (a dict) or the ``accuracy`` table (a list of rows)."""
+    if study == "scale":
+        modes = [m.strip() for m in options.modes.split(",") if m.strip()]
+        return scale(options.agents, options.seed, options.spread or None, modes, options.tol, options.steps)
+    return accuracy(options.seeds)

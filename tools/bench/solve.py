@@ -14,13 +14,12 @@ peak resident memory of each run and the time of ā (47), on every file and on a
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
-import json
 import resource
 import statistics
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,8 @@ from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.linearise import LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.structure import structural_parameter
+from swarmpose.runtime.flags import flag
+from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.formats.g2o import read_g2o
 
 # "best f measured" of ../shared/datasets/README.md (GTSAM LM from chordal, in f).
@@ -53,19 +54,14 @@ PAPER_TABLE_II = {
 ACCURACY = 1e-6
 
 
-def default_datasets() -> Path:
-    """``../shared/datasets`` beside the repository root."""
-    return Path(__file__).resolve().parents[2].parent / "shared" / "datasets"
+@dataclass(frozen=True)
+class SolveBench:
+    """``bench solve``: the folder of g2o files, repeats, whether to run GTSAM, and the ā grid's side."""
 
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("solve", help="centralized solvers (chordal, RS, RS+PS) against GTSAM on g2o datasets")
-    p.add_argument("--datasets", type=Path, default=None, metavar="DIR", help="folder of .g2o files (../shared/datasets)")
-    p.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON")
-    p.add_argument("--repeat", type=int, default=3, help="timed runs per method, median reported (3)")
-    p.add_argument("--no-gtsam", action="store_true", help="skip GTSAM even when installed")
-    p.add_argument("--grid", type=int, default=100, help="side of the grid graph for the ā timing (100: n = 10⁴)")
-    p.set_defaults(func=_run)
+    datasets: str = flag(str(DEFAULT_DATASETS_DIR), "--datasets", "folder of .g2o files", metavar="DIR")
+    repeat: int = flag(3, "--repeat", "timed runs per method, median reported")
+    no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
+    grid: int = flag(100, "--grid", "side of the grid graph for the ā timing (100: n = 10⁴)")
 
 
 def _peak_reset() -> bool:
@@ -201,7 +197,7 @@ def _memory(run: dict[str, Any]) -> str:
     return f"{run['peak_rss_mib']:.0f} (+{run['peak_rss_mib'] - run['rss_before_mib']:.0f})"
 
 
-def _table(rows: list[dict[str, Any]]) -> str:
+def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of docs/solvers.md."""
     columns = ("file", "n", "m", "chordal s", "RS s", "RS+PS s", "GTSAM s", "RS+PS/GTSAM", "f RS+PS", "f GTSAM",
                "README best", "itrRS+itrPS", "with (52)", "paper", "peak MiB (+increase) RS+PS / GTSAM")
@@ -224,19 +220,13 @@ def _table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _run(args: argparse.Namespace) -> int:
-    folder = args.datasets or default_datasets()
+def bench_solve(options: SolveBench) -> dict[str, Any]:
+    """Every g2o file of the folder (:func:`bench_file`) and the ā timing of a grid."""
+    folder = Path(options.datasets)
     files = sorted(folder.glob("*.g2o")) if folder.is_dir() else []
     if not files:
         raise SwarmposeError(f"no .g2o files in {folder}")
-    use_gtsam = not args.no_gtsam and importlib.util.find_spec("gtsam") is not None
-    rows = [bench_file(path, max(1, args.repeat), use_gtsam) for path in files]
-    grid = grid_structure(args.grid)
-    out = {"repeat": args.repeat, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
-           "structure_grid": grid}
-    print(_table(rows))
-    print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
-        print(f"wrote {args.json}")
-    return 0
+    use_gtsam = not options.no_gtsam and importlib.util.find_spec("gtsam") is not None
+    rows = [bench_file(path, max(1, options.repeat), use_gtsam) for path in files]
+    return {"repeat": options.repeat, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
+            "structure_grid": grid_structure(options.grid)}

@@ -14,18 +14,20 @@ messages/s measures the cost of encryption and access control rather than the ag
 
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.scenarios import generators
+from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import cpu_seconds, messages_per_s
 from swarmpose.tools.deployment.inventory import SecuritySpec
 from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
@@ -51,16 +53,16 @@ def _cpu_seconds(pids: list[int]) -> float:
     return total
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tls", help="time to converge and messages/s with and without TLS, auth and ACL")
-    p.add_argument("--agents", type=int, default=20)
-    p.add_argument("--seed", type=int, default=3)
-    p.add_argument("--rate", type=float, default=100.0, metavar="HZ", help="agents' rate; 0 = as fast as possible")
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--tol", type=float, default=1e-6)
-    p.add_argument("--timeout", type=float, default=120.0, metavar="S", help="per run")
-    p.add_argument("--json", default=None, metavar="PATH")
-    p.set_defaults(func=run)
+@dataclass(frozen=True)
+class TlsBench:
+    """``bench tls``: team size, scenario seed, agent rate, repeats, tolerance and budget per run."""
+
+    agents: int = flag(20, "--agents", "team size (random-geometric)")
+    seed: int = flag(3, "--seed", "seed of the scenario")
+    rate: float = flag(100.0, "--rate", "agents' rate; 0 = as fast as possible", metavar="HZ")
+    repeats: int = flag(3, "--repeats", "runs of each variant, in alternation (medians reported)")
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
+    timeout: float = flag(120.0, "--timeout", "time budget per run", metavar="S")
 
 
 def run_once(scenario: Scenario, security: SecuritySpec, workdir: Path, rate: float, tol: float,
@@ -106,29 +108,25 @@ def _median(rows: list[dict], key: str) -> float | None:
     return statistics.median(values) if values else None
 
 
-def run(args: argparse.Namespace) -> int:
-    if args.repeats < 1:
+def bench_tls(options: TlsBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Each variant ``options.repeats`` times, in alternation; medians and ratios to plain TCP."""
+    if options.repeats < 1:
         raise SwarmposeError("--repeats must be at least 1")
-    scenario = generators.random_geometric(args.agents, seed=args.seed)
-    runs: dict[str, list[dict]] = {name: [] for name in VARIANTS}
+    scenario = generators.random_geometric(options.agents, seed=options.seed)
+    runs: dict[str, list[dict[str, Any]]] = {name: [] for name in VARIANTS}
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-tls-") as tmp:
-        for k in range(args.repeats):
+        for k in range(options.repeats):
             for name, security in VARIANTS.items():
                 workdir = Path(tmp) / f"{name}{k}"
                 workdir.mkdir()
-                row = run_once(scenario, security, workdir, args.rate, args.tol, args.timeout)
+                row = run_once(scenario, security, workdir, options.rate, options.tol, options.timeout)
                 runs[name].append(row)
-                print(json.dumps({"variant": name, "repeat": k, **row}), file=sys.stderr, flush=True)
+                if progress is not None:
+                    progress({"variant": name, "repeat": k, **row})
     keys = ("launch_to_converged_s", "all_alive_to_converged_s", "messages_per_s", "cpu_cores_converged")
     medians = {name: {key: _median(rows, key) for key in keys} for name, rows in runs.items()}
     base = medians["plain"]
     ratios = {name: {key: (m[key] / base[key] if m[key] is not None and base[key] else None) for key in keys}
               for name, m in medians.items()}
-    out = {"benchmark": "tls", "agents": args.agents, "seed": args.seed, "rate_hz": args.rate, "tol": args.tol,
-           "repeats": args.repeats, "median": medians, "ratio_to_plain": ratios, "runs": runs}
-    text = json.dumps(out, indent=2)
-    if args.json:
-        Path(args.json).write_text(text + "\n")
-    else:
-        print(text)
-    return 0 if all(r["converged"] for rows in runs.values() for r in rows) else 1
+    return {"benchmark": "tls", "agents": options.agents, "seed": options.seed, "rate_hz": options.rate,
+            "tol": options.tol, "repeats": options.repeats, "median": medians, "ratio_to_plain": ratios, "runs": runs}

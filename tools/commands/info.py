@@ -1,16 +1,11 @@
-"""``swarmpose info FILE``: size, connectivity, degrees, spectrum and consistency of a graph."""
+"""``swarmpose info FILE``: size, connectivity, degrees, spectrum and consistency of a graph (:func:`swarmpose.tools.evaluation.describe.describe`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
-from typing import Any
 
-from swarmpose.consensus.consistency import minimal_violation
-from swarmpose.problem.graph import components, degree_stats, laplacian, laplacian_extremes
-from swarmpose.problem.scenario import load_scenario
-from swarmpose.tools.formats.g2o import read_g2o
+from swarmpose.tools.evaluation.describe import describe
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -18,46 +13,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", help="a .g2o file or a scenario .json file")
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(func=_run)
-
-
-def describe(path: str) -> dict[str, Any]:
-    """The facts ``info`` prints, as a JSON-ready dict.
-
-    For a g2o file the Laplacian counts every measurement (repeated pairs included), as
-    the solvers' cost does; for a scenario it is the consensus graph (each edge once) and
-    the minimal-consistency violation of the raw measurements is added.
-    """
-    is_scenario = Path(path).suffix.lower() == ".json"
-    if is_scenario:
-        scenario = load_scenario(path)
-        graph = scenario.measurements
-        i, j = scenario.edges[:, 0], scenario.edges[:, 1]
-        kind = "scenario"
-    else:
-        graph = read_g2o(path)
-        i, j = graph.i, graph.j
-        kind = "g2o"
-    L = laplacian(graph.n, i, j)
-    comps = components(graph.n, i, j)
-    lam2, lam_max = laplacian_extremes(L) if len(comps) == 1 else (0.0, laplacian_extremes(L)[1])
-    out: dict[str, Any] = {
-        "file": path,
-        "kind": kind,
-        "dimension": graph.dimension,
-        "n": graph.n,
-        "m": graph.m,
-        "connected": len(comps) == 1,
-        "components": len(comps),
-        "degree": degree_stats(L),
-        "lambda2": lam2,
-        "lambda_max": lam_max,
-    }
-    if is_scenario:
-        out["edges"] = int(len(scenario.edges))
-        out["agents"] = len(scenario.agents())
-        out["consistency"] = minimal_violation(graph)
-        out["has_truth"] = scenario.truth_t is not None
-    return out
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -1,16 +1,27 @@
-"""``swarmpose scenario make|from-g2o|…``: write scenario files."""
+"""``swarmpose scenario make|from-g2o|split|perturb``: write scenario, per-agent and g2o files."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.scenario import save_scenario
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.problem.scenario import load_scenario, save_scenario
+from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.scenarios import generators
+from swarmpose.tools.scenarios.perturb import perturb
+from swarmpose.tools.scenarios.split import split_scenario
 
-# Further ``scenario`` subcommands, each a module with ``register(scenario_subparsers)``.
-EXTRA_MODULES: tuple[str, ...] = ("swarmpose.tools.commands.split", "swarmpose.tools.commands.perturb")
+PERTURB_HELP = """Write a noisy variant of a pose graph for the Gauss–Newton paper's experiments.
+
+* --eta η [--reference SOL.g2o]: the paper's (58)/(59), the measurement noise relative to a
+  reference solution scaled by η (the reference defaults to this file's RS+PS solution);
+* --rot-noise-deg D --trans-noise σ [--reference SOL.g2o] [--seed S]: isotropic rotation noise
+  (per-axis std D degrees, random axes) and Gaussian translation noise (std σ) on the reference's
+  noise-free measurements, or on the file's own without --reference (Appendix I); the weights
+  follow the noise (--weights noise, default) or stay (--weights keep).
+
+The output holds the new edges and a VERTEX guess chained along them (odometry first)."""
 
 
 def _add_noise_options(p: argparse.ArgumentParser) -> None:
@@ -25,13 +36,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     scen = parser.add_subparsers(dest="scenario_command", metavar="ACTION", required=True)
 
     make = scen.add_parser("make", help="generate a seeded scenario")
-    make.add_argument("kind", choices=["paper-ring", "grid", "random-geometric"])
+    make.add_argument("kind", choices=["paper-ring", "grid", "random-geometric"], help="the generator")
     make.add_argument("--agents", type=int, default=5, help="number of agents (grid: width×height from --width/--height)")
     make.add_argument("--width", type=int, default=None, help="grid width (default: √agents rounded)")
     make.add_argument("--height", type=int, default=None, help="grid height (default: agents / width)")
     make.add_argument("--radius", type=float, default=None, help="random-geometric connection radius, metres")
-    make.add_argument("--seed", type=int, default=0)
-    make.add_argument("--dimension", type=int, choices=[2, 3], default=3)
+    make.add_argument("--seed", type=int, default=0, help="seed of every random draw (a seed reproduces the file)")
+    make.add_argument("--dimension", type=int, choices=[2, 3], default=3, help="3-D, or the planar (yaw) variant")
     make.add_argument("--spread", type=float, default=None, metavar="DEG",
                       help="orientations within DEG of a common frame (default: uniform on SO(3))")
     _add_noise_options(make)
@@ -39,13 +50,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     make.set_defaults(func=_make)
 
     conv = scen.add_parser("from-g2o", help="a scenario from a g2o file (one agent per vertex, or --agents K blocks)")
-    conv.add_argument("file")
-    conv.add_argument("--agents", type=int, default=None, metavar="K")
-    conv.add_argument("--out", required=True)
+    conv.add_argument("file", help="g2o file")
+    conv.add_argument("--agents", type=int, default=None, metavar="K",
+                      help="split the poses into K contiguous blocks, one robot-trajectory agent each")
+    conv.add_argument("--out", required=True, help="scenario file to write")
     conv.set_defaults(func=_from_g2o)
 
-    for name in EXTRA_MODULES:
-        importlib.import_module(name).register(scen)
+    split = scen.add_parser("split", help="write one per-agent file (what that agent knows) per agent")
+    split.add_argument("scenario", help="scenario .json file")
+    split.add_argument("--out", required=True, metavar="DIR", help="directory for agent-<id>.json files")
+    split.set_defaults(func=_split)
+
+    p = scen.add_parser("perturb", help="write a noisy variant of a g2o file (η-scaling (58)/(59), or isotropic noise)",
+                        description=PERTURB_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("file", help="g2o file to perturb")
+    p.add_argument("--out", required=True, metavar="NOISY.g2o", help="where to write the noisy graph")
+    p.add_argument("--reference", metavar="SOL.g2o", help="reference solution (VERTEX lines, same vertex ids)")
+    p.add_argument("--eta", type=float, help="noise factor η of (58)/(59)")
+    p.add_argument("--rot-noise-deg", type=float, metavar="D", help="per-axis std of the rotation noise, degrees")
+    p.add_argument("--trans-noise", type=float, metavar="SIGMA", help="std of the translation noise, per axis")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the isotropic noise (default 0)")
+    p.add_argument("--weights", choices=("noise", "keep"), default="noise",
+                   help="isotropic noise: information from the noise levels (default) or the file's")
+    p.set_defaults(func=_perturb)
 
 
 def _make(args: argparse.Namespace) -> int:
@@ -73,4 +100,26 @@ def _from_g2o(args: argparse.Namespace) -> int:
     agents = scenario.n if scenario.owner is None else args.agents
     print(f"wrote {args.out}: {scenario.name}, {scenario.n} poses, {agents} agents, "
           f"{scenario.measurements.m} measurements")
+    return 0
+
+
+def _split(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    written = split_scenario(scenario, args.out)
+    print(f"wrote {len(written)} agent files to {args.out} ({scenario.name}, ids {scenario.agents()[0]}.."
+          f"{scenario.agents()[-1]})")
+    return 0
+
+
+def _perturb(args: argparse.Namespace) -> int:
+    graph = read_g2o(args.file)
+    noisy, what = perturb(graph, eta=args.eta, rotation_deg=args.rot_noise_deg, translation=args.trans_noise,
+                          reference=args.reference, seed=args.seed, noise_weights=args.weights == "noise",
+                          source=args.file)
+    try:
+        write_g2o(args.out, noisy)
+    except OSError as exc:
+        raise SwarmposeError(f"cannot write {args.out}: {exc.strerror}") from None
+    guess = sesync_cost(noisy, noisy.initial_t, noisy.initial_R).total
+    print(f"wrote {args.out}: {noisy.m} measurements of {args.file} with noise {what}; f at the chained guess {guess:.6g}")
     return 0

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmpose.geometry import so2, so3
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.cost import FULL, ISOTROPIC
@@ -24,6 +23,7 @@ from swarmpose.pgo.ps import COST_THRESHOLD
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.pgo.structure import structural_parameter
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+from swarmpose.tools.formats.tum import write_tum
 
 
 def _non_negative(text: str) -> float:
@@ -69,20 +69,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="PS linearisation of the translation term: estimate (of eq. 10, default) or measurement (eq. 52 as printed)",
     )
     p.set_defaults(func=run)
-
-
-def write_tum(path: str | Path, graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> None:
-    """TUM trajectory ``index tx ty tz qx qy qz qw`` (index = vertex id; 2-D poses at z = 0)."""
-    ids = np.arange(graph.n) if graph.ids is None else graph.ids
-    if graph.dimension == 3:
-        xyz, q = t, so3.to_quaternion(R)
-    else:
-        half = 0.5 * so2.log(R)
-        xyz = np.column_stack([t, np.zeros(graph.n)])
-        q = np.column_stack([np.zeros((graph.n, 2)), np.sin(half), np.cos(half)])
-    rows = np.column_stack([xyz, q])
-    lines = [f"{ids[k]} " + " ".join(repr(float(v)) for v in rows[k]) for k in range(graph.n)]
-    Path(path).write_text("\n".join(lines) + "\n")
 
 
 def report(graph: PoseGraph, solution: Solution, source: str, read_s: float) -> dict:

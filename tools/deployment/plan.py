@@ -37,7 +37,7 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.security import Roles, team_policy
 from swarmpose.tools.deployment.certs import Pki, make_pki
-from swarmpose.tools.commands.split import split_scenario
+from swarmpose.tools.scenarios.split import split_scenario
 from swarmpose.tools.deployment.inventory import Host, Inventory
 
 PLAN_FORMAT = "swarmpose-plan/1"
@@ -165,8 +165,10 @@ def router_argv(inv: Inventory, host: Host) -> list[str]:
 
 def agent_argv(inv: Inventory, agent: int | str) -> list[str]:
     """The agent's command line; ``agent`` may be ``"%i"`` (the systemd template's instance)."""
+    estimator = (["--mode", inv.mode] if inv.estimator == "consensus" else
+                 ["--estimator", inv.estimator, "--gn-method", inv.gn_method])
     return [inv.swarmpose, "agent", "--config", f"agents/agent-{agent}.json", "--config", "client.json5",
-            "--namespace", inv.namespace, "--mode", inv.mode, "--rate", f"{inv.rate:g}",
+            "--namespace", inv.namespace, *estimator, "--rate", f"{inv.rate:g}",
             *_auth_args(inv, f"agent-{agent}", f"secrets/agent-{agent}.password")]
 
 

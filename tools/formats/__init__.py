@@ -1,1 +1,1 @@
-"""TODO"""
+"""File formats swarmpose reads and writes: g2o pose graphs (:mod:`.g2o`), TUM trajectories (:mod:`.tum`)."""

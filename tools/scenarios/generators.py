@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarmpose.geometry import pose, so2, so3
+from swarmpose.geometry import pose, rotation, so2, so3
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import PoseGraph, components
 from swarmpose.problem.scenario import Scenario
@@ -62,8 +62,7 @@ def _measure(
     rel_t, rel_R = pose.relative(t[i], R[i], t[j], R[j])
     m = len(i)
     rel_t = rel_t + rng.normal(0.0, noise_t, (m, d))
-    group = so3 if d == 3 else so2
-    rel_R = rel_R @ group.isotropic_noise(rng, math.radians(noise_r_deg), m)
+    rel_R = rel_R @ rotation.isotropic_noise(rng, d, math.radians(noise_r_deg), m)
     return PoseGraph(dimension=d, n=len(t), i=i, j=j, t=rel_t, R=rel_R, kappa=np.ones(m), tau=np.ones(m))
 
 
@@ -190,10 +189,10 @@ def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0) -> Scen
     und = np.unique(np.sort(np.stack([g.i, g.j], axis=1), axis=1), axis=0)
     if g.initial_t is not None and g.initial_R is not None:
         init_t = g.initial_t
-        init_x = so3.log(g.initial_R) if g.dimension == 3 else so2.log(g.initial_R)[:, None]
+        init_x = rotation.log(g.initial_R)
     else:
         init_t = np.zeros((g.n, g.dimension))
-        init_x = np.zeros((g.n, 3 if g.dimension == 3 else 1))
+        init_x = np.zeros((g.n, rotation.rotation_dim(g.dimension)))
     owner = None if agents is None else (np.arange(g.n) * agents // g.n).astype(np.int64)
     return Scenario(
         name=Path(path).stem + (f"-{agents}agents" if agents else ""),

@@ -15,7 +15,7 @@ Both schedules run the per-agent law of :mod:`swarmpose.consensus.law` on the pe
   (late messages never overwrite newer ones).  One iteration = one time unit, about one
   update per agent.
 
-Convergence is measured against Theorem 3 (:mod:`swarmpose.consensus.equilibrium`) at every iteration.
+Convergence is measured against Theorem 3 (:func:`swarmpose.consensus.problem.evaluate`) at every iteration.
 """
 
 from __future__ import annotations
@@ -23,34 +23,34 @@ from __future__ import annotations
 import heapq
 import time
 from dataclasses import dataclass, field
-from functools import cached_property
 
 import numpy as np
 
-from swarmpose.geometry import so2, so3
-from swarmpose.consensus.law import (
-    LocalMeasurements, StackedMeasurements, check_choice, locals_from_graph, stack, step, step_size,
-)
-from swarmpose.consensus.consistency import fuse_graph, global_violation, pairwise_violation, rotation_exp, rotation_log
-from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation, relative_distance
+from swarmpose.consensus.consistency import global_violation, pairwise_violation
+from swarmpose.consensus.equilibrium import drift, is_minimally_consistent, minimal_violation
+from swarmpose.consensus.law import step
+from swarmpose.consensus.problem import Evaluation, Problem, evaluate
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import rotation
 from swarmpose.problem.graph import PoseGraph
-from swarmpose.problem.scenario import Scenario
+from swarmpose.runtime.flags import flag
+from swarmpose.tools.evaluation.truth import pose_error_to_truth
 
 SCHEDULES = ("sync", "async")
 TWO_PI = 2.0 * np.pi
 CHECK_EVERY_STEP_MAX_N = 200
+ASYNC = "asynchronous schedule"
 
 
 @dataclass(frozen=True)
 class AsyncOptions:
     """Asynchronous schedule: rate spread s, interval jitter j, drop probability, mean delay (time units)."""
 
-    rate_spread: float = 0.2
-    jitter: float = 0.2
-    drop: float = 0.0
-    delay: float = 0.0
-    seed: int = 0
+    rate_spread: float = flag(0.2, "--rate-spread", "agent rates uniform in [1-S, 1+S]", metavar="S", group=ASYNC)
+    jitter: float = flag(0.2, "--jitter", "each update interval × U[1-J, 1+J]", metavar="J", group=ASYNC)
+    drop: float = flag(0.0, "--drop", "message drop probability", metavar="P", group=ASYNC)
+    delay: float = flag(0.0, "--delay", "mean message delay, in update periods", metavar="D", group=ASYNC)
+    seed: int = flag(0, "--seed", "seed of the asynchronous schedule", group=ASYNC)
 
     def check(self) -> None:
         if not 0.0 <= self.rate_spread < 1.0 or not 0.0 <= self.jitter < 1.0:
@@ -59,109 +59,6 @@ class AsyncOptions:
             raise SwarmposeError("drop probability must be in [0, 1)")
         if self.delay < 0.0:
             raise SwarmposeError("delay must be non-negative")
-
-
-@dataclass(frozen=True)
-class Problem:
-    """A scenario prepared for the law: per-agent data, stacked data, Theorem 3 solver, start."""
-
-    mode: str
-    law: str
-    consistency: str
-    locals: list[LocalMeasurements]
-    stacked: StackedMeasurements
-    equilibrium: Equilibrium
-    t0: np.ndarray
-    x0: np.ndarray
-    truth_t: np.ndarray | None
-    truth_R: np.ndarray | None
-
-    @property
-    def n(self) -> int:
-        return self.stacked.n
-
-    @cached_property
-    def rotation_target(self) -> tuple[np.ndarray, np.ndarray]:
-        """``δ_x`` (constant) and its zero-mean formation ``−L⁺δ_x``."""
-        delta = self.stacked.rotation_offsets()
-        return delta, self.equilibrium.formation(delta)
-
-    def default_step_size(self) -> float:
-        """:func:`swarmpose.consensus.law.step_size` of the graph's largest degree."""
-        return step_size(int(self.stacked.degrees.max()))
-
-
-def default_law(consistency: str) -> str:
-    """Law (21) unless ``raw``, where (3a) with the raw measurements reproduces Fig. 2's dotted case."""
-    return "3a" if consistency == "raw" else "21"
-
-
-def build_problem(scenario: Scenario, mode: str = "pose", consistency: str = "pairwise", law: str | None = None) -> Problem:
-    """Process a scenario's measurements exactly as its agents would (:func:`locals_from_graph`)."""
-    if scenario.owner is not None and not np.array_equal(scenario.owner, np.arange(scenario.n)):
-        raise SwarmposeError("the consensus estimator needs one pose per agent; this scenario has an owner map")
-    if scenario.n < 2:
-        raise SwarmposeError("the consensus estimator needs at least 2 agents")
-    law = default_law(consistency) if law is None else law
-    check_choice(mode, law)
-    known = None
-    x0 = scenario.initial_x.astype(np.float64).copy()
-    if mode == "translation":
-        if scenario.truth_R is None:
-            raise SwarmposeError("translation mode holds the rotations at their true values; this scenario has no truth")
-        known = scenario.truth_R
-        x0 = rotation_log(scenario.truth_R)
-    locals_ = locals_from_graph(scenario.measurements, consistency, known)
-    stacked = stack(locals_, scenario.n)
-    return Problem(mode=mode, law=law, consistency=consistency, locals=locals_, stacked=stacked,
-                   equilibrium=Equilibrium(scenario.n, stacked.edges), t0=scenario.initial_t.astype(np.float64).copy(),
-                   x0=x0, truth_t=scenario.truth_t, truth_R=scenario.truth_R)
-
-
-@dataclass
-class Evaluation:
-    """State versus Theorem 3 at one instant."""
-
-    t_eq: np.ndarray
-    x_eq: np.ndarray
-    distance: float
-    distance_t: float | None
-    distance_x: float | None
-    distance_t_set: float | None
-    delta_t: np.ndarray | None
-    delta_x: np.ndarray | None
-    consistent: bool
-
-
-def evaluate(problem: Problem, t: np.ndarray, x: np.ndarray, mean_preserving: bool) -> Evaluation:
-    """Distances of ``(t, x)`` to the Theorem 3 target.
-
-    Rotations: the nearest point of the set.  Translations: the point with the initial
-    mean when ``mean_preserving`` (synchronous schedule; the mean is invariant under
-    minimal consistency), else the nearest point of the set; in pose mode the offsets
-    ``δ_t`` are evaluated at the rotation target.  ``distance`` is the larger of the two
-    relative distances (unit-free); ``distance_t_set`` is always the distance to the set.
-    """
-    eq, S = problem.equilibrium, problem.stacked
-    x_eq, t_eq = x, t
-    dist_x = dist_t = dist_t_set = None
-    delta_x = delta_t = None
-    consistent = True
-    if problem.mode != "translation":
-        delta_x, shape_x = problem.rotation_target
-        x_eq = shape_x + x.mean(axis=0)
-        dist_x = relative_distance(x, x_eq)
-        consistent &= is_minimally_consistent(delta_x)
-    if problem.mode != "rotation":
-        delta_t = S.translation_offsets(x_eq, problem.law)
-        shape_t = eq.formation(delta_t)
-        t_set = shape_t + t.mean(axis=0)
-        t_eq = shape_t + problem.t0.mean(axis=0) if mean_preserving else t_set
-        dist_t = relative_distance(t, t_eq)
-        dist_t_set = relative_distance(t, t_set)
-        consistent &= is_minimally_consistent(delta_t)
-    distance = max(d for d in (dist_t, dist_x) if d is not None)
-    return Evaluation(t_eq, x_eq, distance, dist_t, dist_x, dist_t_set, delta_t, delta_x, consistent)
 
 
 @dataclass
@@ -339,63 +236,13 @@ def _check_run(eps: float, steps: int, tol: float) -> None:
         raise SwarmposeError(f"--tol must be positive, got {tol}")
 
 
-def _stats(values: np.ndarray) -> dict[str, float]:
-    values = np.asarray(values, dtype=np.float64)
-    return {"rms": float(np.sqrt(np.mean(values**2))), "max": float(values.max(initial=0.0))}
-
-
-def _angles(R: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(rotation_log(R), axis=-1)
-
-
 def error_to_truth(problem: Problem, t: np.ndarray, x: np.ndarray, measurements: PoseGraph) -> dict[str, object] | None:
     """:func:`pose_error_to_truth` of a consensus state (axis-angle ``x``); None without truth."""
     if problem.truth_t is None or problem.truth_R is None:
         return None
-    return pose_error_to_truth(problem.truth_t, problem.truth_R, t, rotation_exp(x), problem.stacked.edges,
+    return pose_error_to_truth(problem.truth_t, problem.truth_R, t, rotation.exp(x), problem.stacked.edges,
                                measurements)
 
-
-def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray, Rh: np.ndarray, edges: np.ndarray,
-                        measurements: PoseGraph | None = None) -> dict[str, object]:
-    """Error of an estimate ``(t, Rh)`` to the ground truth, frame-free.
-
-    The estimate lives in an arbitrary frame, so it is first moved by the rigid transform
-    ``(R_g, t_g)`` that best aligns it: ``R_g = project(Σ_i R_i R̂_iᵀ)`` (chordal mean, the
-    least-squares rotation ``argmin Σ‖R_g R̂_i − R_i‖²``), ``t_g = mean_i(t_i − R_g t̂_i)``.
-    Edge-wise errors need no alignment: for every edge the relative rotation
-    ``∠((R_iᵀR_j)ᵀ R̂_iᵀR̂_j)`` and relative translation ``‖R̂_iᵀ(t̂_j − t̂_i) − R_iᵀ(t_j − t_i)‖``;
-    ``measurement_*`` are the same for the (fused, one direction) raw measurements, the
-    noise level to compare with.  Degrees and metres, RMS and max.
-    """
-    Rt, tt = truth_R, truth_t
-    T = np.swapaxes
-    project = so3.project if Rt.shape[-1] == 3 else so2.project
-    Rg = project(np.einsum("kab,kcb->ac", Rt, Rh))
-    tg = (tt - np.einsum("ab,kb->ka", Rg, t)).mean(axis=0)
-    rot = np.degrees(_angles(T(Rt, -1, -2) @ Rg @ Rh))
-    trans = np.linalg.norm(np.einsum("ab,kb->ka", Rg, t) + tg - tt, axis=1)
-    a, b = edges[:, 0], edges[:, 1]
-    true_rel = T(Rt[a], -1, -2) @ Rt[b]
-    true_t = np.einsum("kba,kb->ka", Rt[a], tt[b] - tt[a])
-    rel_rot = np.degrees(_angles(T(true_rel, -1, -2) @ T(Rh[a], -1, -2) @ Rh[b]))
-    rel_t = np.linalg.norm(np.einsum("kba,kb->ka", Rh[a], t[b] - t[a]) - true_t, axis=1)
-    out: dict[str, object] = {
-        "rotation_deg": _stats(rot),
-        "translation_m": _stats(trans),
-        "relative_rotation_deg": _stats(rel_rot),
-        "relative_translation_m": _stats(rel_t),
-    }
-    if measurements is not None:
-        g = fuse_graph(measurements)
-        fwd = g.i < g.j
-        mi, mj = g.i[fwd], g.j[fwd]
-        m_true_R = T(Rt[mi], -1, -2) @ Rt[mj]
-        m_true_t = np.einsum("kba,kb->ka", Rt[mi], tt[mj] - tt[mi])
-        out["measurement_relative_rotation_deg"] = _stats(np.degrees(_angles(T(m_true_R, -1, -2) @ g.R[fwd])))
-        out["measurement_relative_translation_m"] = _stats(np.linalg.norm(g.t[fwd] - m_true_t, axis=1))
-    out["alignment"] = "rigid: R_g = chordal mean of R_i R̂_iᵀ, t_g = mean of t_i − R_g t̂_i"
-    return out
 
 
 def consistency_report(problem: Problem, final: Evaluation) -> dict[str, float | int]:

@@ -14,7 +14,7 @@ classes, exchanging their state messages, under three schedules.
 * ``async``: an event simulation in continuous time like the consensus simulator's
   (:class:`swarmpose.tools.simulation.consensus.AsyncOptions`: agent rates, jitter, message drops and delays): random
   order, and with delays or drops, stale values.  An agent that wakes up and may not step
-  (:meth:`swarmpose.gauss_newton.block.agent.GaussNewtonAgent.may_step`: the ordered mode's precedence rule) sends
+  (:meth:`swarmpose.gauss_newton.block.agent.BlockAgent.may_step`: the ordered mode's precedence rule) sends
   its last state again, as the runtime's heartbeat does.
 
 A round is one update of every agent (one time unit in ``async``); after each round the observer
@@ -31,9 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmpose.consensus.consistency import rotation_exp
+from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
-from swarmpose.gauss_newton.block.agent import GAUSS_NEWTON, PHASES, AgentOptions, GaussNewtonAgent, StateMessage
+from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
+from swarmpose.gauss_newton.messages import PoseState
+from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph, build_local_graph, measurement_graph, owners
 from swarmpose.pgo.cost import sesync_cost
@@ -67,7 +69,7 @@ def team_from_graph(graph: PoseGraph, owner: np.ndarray, initial_t: np.ndarray, 
 def build_team(scenario: Scenario) -> Team:
     """:func:`team_from_graph` of a scenario (its owner map, initial estimate, non-derived measurements)."""
     return team_from_graph(measurement_graph(scenario), owners(scenario), scenario.initial_t,
-                           rotation_exp(scenario.initial_x))
+                           rotation.exp(scenario.initial_x))
 
 
 @dataclass
@@ -99,7 +101,7 @@ class GNRun:
 class _Observer:
     """Team state, cost per round and the stopping rule (gap to a target, or every agent settled)."""
 
-    def __init__(self, team: Team, agents: list[GaussNewtonAgent], target: float | None, gap: float) -> None:
+    def __init__(self, team: Team, agents: list[BlockAgent], target: float | None, gap: float) -> None:
         self.team, self.agents, self.target, self.gap = team, agents, target, gap
         d = team.graph.dimension
         self.t = np.zeros((team.graph.n, d))
@@ -127,30 +129,30 @@ class _Observer:
         return in_gn and settled
 
 
-def _outbox(agent: GaussNewtonAgent, sent: np.ndarray, row: int) -> list[tuple[int, StateMessage]]:
+def _outbox(agent: BlockAgent, sent: np.ndarray, row: int) -> list[tuple[int, PoseState]]:
     """The agent's message for each neighbour agent, counted in ``sent[row]``."""
     out = [(b, agent.message(b)) for b in agent.local.neighbours]
     sent[row] += sum(msg.nbytes for _, msg in out)
     return out
 
 
-def simulate(team: Team, schedule: str = "gauss-seidel", options: AgentOptions = AgentOptions(),
+def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions = BlockOptions(),
              max_rounds: int = MAX_ROUNDS, target: float | None = None, gap: float = GAP_TOLERANCE,
              async_options: AsyncOptions = AsyncOptions()) -> GNRun:
     """Run the team until the relative gap to ``target`` (the centralized optimum) is ≤ ``gap``, or —
     without a target — until every agent is in Gauss–Newton and settled in the same round, or for
-    ``max_rounds`` rounds.  ``options`` are every agent's (:class:`swarmpose.gauss_newton.block.agent.AgentOptions`: ω, order)."""
+    ``max_rounds`` rounds.  ``options`` are every agent's (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order)."""
     if schedule not in SCHEDULES:
         raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
     if max_rounds < 1:
         raise SwarmposeError(f"max rounds must be ≥ 1, got {max_rounds}")
     async_options.check()
     start = time.perf_counter()
-    agents = [GaussNewtonAgent(local, options) for local in team.locals]
+    agents = [BlockAgent(local, options) for local in team.locals]
     index = {a.agent: r for r, a in enumerate(agents)}
     sent = np.zeros(len(agents), dtype=np.int64)
 
-    def exchange(batch: list[tuple[int, StateMessage]]) -> int:
+    def exchange(batch: list[tuple[int, PoseState]]) -> int:
         for b, msg in batch:
             agents[index[b]].receive(msg)
         return len(batch)
@@ -179,13 +181,13 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: AgentOptions =
                  updates=updates, seconds=time.perf_counter() - start, gaps=obs.gaps)
 
 
-def _run_async(agents: list[GaussNewtonAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
+def _run_async(agents: list[BlockAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
                max_rounds: int, options: AsyncOptions, converged: bool) -> tuple[int, int, bool, int]:
     """The ``async`` schedule; returns (rounds, updates, converged, messages sent)."""
     rng = np.random.default_rng(options.seed)
     n = len(agents)
     period = 1.0 / (1.0 + options.rate_spread * rng.uniform(-1.0, 1.0, n))
-    events: list[tuple[float, int, int, int, StateMessage | None]] = []
+    events: list[tuple[float, int, int, int, PoseState | None]] = []
     seq = 0
     for r in range(n):
         events.append((float(rng.uniform(0.0, period[r])), seq, 0, r, None))

@@ -1,9 +1,13 @@
-"""The JSON report of ``swarmpose simulate SCENARIO --estimator gauss-newton`` (:func:`gauss_newton_report`).
+"""The JSON reports of ``swarmpose simulate``: one builder per estimator (and method).
 
-The team is judged by the relative gap ``(f − f*)/f*`` of its SE-Sync cost to the centralized
-optimum f* that RS+PS (:func:`swarmpose.pgo.pipeline.solve`) reaches on the same non-derived
-measurements, and — when the scenario has ground truth — by the frame-free errors of
-:func:`swarmpose.tools.simulation.consensus.error_to_truth`, given for the centralized solution too.
+* :func:`consensus_report` — a consensus run judged by Theorem 3 (distances, consistency, drift);
+* :func:`gauss_newton_report`, :func:`two_level_report` — a gauss-newton team judged by the relative
+  gap ``(f − f*)/f*`` of its SE-Sync cost to the centralized optimum f* that RS+PS
+  (:func:`swarmpose.pgo.pipeline.solve`) reaches on the same non-derived measurements.
+
+When the scenario has ground truth every report has the frame-free errors of
+:func:`swarmpose.tools.evaluation.truth.pose_error_to_truth` (the gauss-newton ones for the
+centralized solution too).
 """
 
 from __future__ import annotations
@@ -11,16 +15,20 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from swarmpose.consensus.consistency import rotation_log
-from swarmpose.gauss_newton.block.agent import RELAXATION, SOR_RELAXATION, AgentOptions
+from swarmpose.consensus.problem import Problem
+from swarmpose.gauss_newton.block.agent import RELAXATION, SOR_RELAXATION, BlockOptions
+from swarmpose.geometry import rotation
 from swarmpose.pgo.pipeline import solve
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.scenario import Scenario
-from swarmpose.tools.simulation.consensus import AsyncOptions, build_problem, error_to_truth
+from swarmpose.tools.evaluation.truth import pose_error_to_truth
+from swarmpose.tools.simulation.consensus import (
+    AsyncOptions, Run, consistency_report, drift_report, error_to_truth,
+)
 from swarmpose.tools.simulation.gauss_newton import GAP_TOLERANCE, MAX_ROUNDS, build_team, simulate
 from swarmpose.tools.simulation.two_level import simulate_two_level
 
@@ -31,10 +39,10 @@ HISTORY_SAMPLES = 200
 
 
 def _errors(scenario: Scenario, t: np.ndarray, R: np.ndarray) -> dict[str, object] | None:
-    """:func:`swarmpose.tools.simulation.consensus.error_to_truth` (pose-level metrics: the owner map plays no part)."""
+    """Frame-free errors of poses ``(t, R)`` to the scenario's truth (None without truth)."""
     if scenario.truth_t is None or scenario.truth_R is None:
         return None
-    return error_to_truth(build_problem(replace(scenario, owner=None)), t, rotation_log(R), scenario.measurements)
+    return pose_error_to_truth(scenario.truth_t, scenario.truth_R, t, R, scenario.edges, scenario.measurements)
 
 
 def _history(costs: list[float]) -> dict[str, list]:
@@ -63,8 +71,8 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
     central = solve(team.graph, "rs+ps")
     central_s = time.perf_counter() - mark
     f_star = central.sesync.total
-    run = simulate(team, schedule, AgentOptions(init=init, relaxation=omega), max_rounds, f_star, gap, async_options)
-    x = rotation_log(run.R)
+    run = simulate(team, schedule, BlockOptions(init=init, relaxation=omega), max_rounds, f_star, gap, async_options)
+    x = rotation.log(run.R)
     return {
         "estimator": "gauss-newton",
         "schedule": schedule,
@@ -84,7 +92,7 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
         "cost_increases": run.increases,
         "seconds": run.seconds,
         "seconds_centralized": central_s,
-        "estimates": [{"id": k, "t": run.t[k].tolist(), "x": x[k].tolist()} for k in range(scenario.n)],
+        "estimates": _estimates(run.t, x),
         "error_to_truth": _errors(scenario, run.t, run.R),
         "error_to_truth_centralized": _errors(scenario, central.t, central.R),
     }
@@ -105,7 +113,7 @@ def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP
     f_star = central.sesync.total
     run = simulate_two_level(team, init, drop=drop, seed=seed)
     relative_gap = (run.cost - f_star) / f_star if f_star > 0 else math.nan
-    x = rotation_log(run.R)
+    x = rotation.log(run.R)
     return {
         "estimator": "gauss-newton",
         "method": "two-level",
@@ -122,10 +130,73 @@ def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP
         "history": {"steps": list(range(len(run.costs))), "cost": run.costs},
         "bytes_per_agent": {"mean": float(run.bytes_sent.mean()), "max": int(run.bytes_sent.max())},
         "messages": run.messages,
-        "cost_increases": int(sum(b > a for a, b in zip(run.costs, run.costs[1:]))),
+        "cost_increases": int(sum(b > a for a, b in zip(run.costs, run.costs[1:], strict=False))),
         "seconds": run.seconds,
         "seconds_centralized": central_s,
-        "estimates": [{"id": k, "t": run.t[k].tolist(), "x": x[k].tolist()} for k in range(scenario.n)],
+        "estimates": _estimates(run.t, x),
         "error_to_truth": _errors(scenario, run.t, run.R),
         "error_to_truth_centralized": _errors(scenario, central.t, central.R),
+    }
+
+
+
+def _estimates(t: np.ndarray, x: np.ndarray) -> list[dict[str, Any]]:
+    return [{"id": k, "t": t[k].tolist(), "x": x[k].tolist()} for k in range(len(t))]
+
+
+def _sampled_history(run: Run) -> dict[str, list[Any]]:
+    hist = run.history
+    if len(hist) > HISTORY_SAMPLES:
+        idx = np.unique(np.linspace(0, len(hist) - 1, HISTORY_SAMPLES).round().astype(int))
+        hist = [hist[k] for k in idx]
+    return {"iteration": [int(k) for k, _ in hist],
+            "log10_distance": [math.log10(max(d, 1e-300)) for _, d in hist]}
+
+
+def diagnosis(run: Run, steps: int) -> str:
+    """One line: converged, inconsistent (with the drift), diverged, or just not converged yet."""
+    ev = run.final
+    if run.converged:
+        return f"converged: relative distance {ev.distance:.2e} after {run.iterations} iterations"
+    if not ev.consistent:
+        drift = drift_report(run) or {}
+        parts = [f"{k} {np.linalg.norm(drift[k]):.3g}/step" for k in ("t", "x") if drift.get(k) is not None]
+        return ("inconsistent measurements (not minimally consistent): no equilibrium, the mean drifts by "
+                + ", ".join(parts))
+    if run.diverged:
+        return "diverged: an estimate became non-finite or left 𝕊_2π (‖x̂_i‖ ≥ 2π)"
+    return f"not converged within {steps} iterations: relative distance {ev.distance:.2e}"
+
+
+def consensus_report(problem: Problem, run: Run, scenario_path: str, steps: int,
+                     measurements: PoseGraph) -> dict[str, Any]:
+    """The JSON document of a consensus ``simulate`` run."""
+    ev = run.final
+    return {
+        "scenario": scenario_path,
+        "mode": problem.mode,
+        "consistency_option": problem.consistency,
+        "translation_law": None if problem.mode == "rotation" else problem.law,
+        "schedule": run.schedule,
+        "step_size": run.eps,
+        "converged": bool(run.converged),
+        "diverged": bool(run.diverged),
+        "diagnosis": diagnosis(run, steps),
+        "iterations": run.iterations,
+        "updates": run.updates,
+        "seconds": run.seconds,
+        "distance_to_equilibrium": ev.distance,
+        "distance_t": ev.distance_t,
+        "distance_x": ev.distance_x,
+        "distance_t_to_set": ev.distance_t_set,
+        "equilibrium_kind": {
+            "t": None if problem.mode == "rotation" else ("point" if run.schedule == "sync" else "set"),
+            "x": None if problem.mode == "translation" else "set",
+        },
+        "history": _sampled_history(run),
+        "consistency": consistency_report(problem, ev),
+        "drift": drift_report(run),
+        "estimates": _estimates(run.t, run.x),
+        "equilibrium": _estimates(ev.t_eq, ev.x_eq),
+        "error_to_truth": error_to_truth(problem, run.t, run.x, measurements),
     }

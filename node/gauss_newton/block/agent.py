@@ -1,7 +1,8 @@
-"""The ``gauss-newton`` estimator of one agent: distributed chordal initialisation, then block
-Gauss–Newton, driven by the state messages of its neighbour agents.  Transport-free.
+"""The block method of the ``gauss-newton`` estimator, one agent: distributed chordal
+initialisation, then block Gauss–Newton, driven by the state messages of its neighbour agents.
+Transport-free.
 
-Phases, in order (``AgentOptions.init = "chordal"``; with ``"given"`` the agent starts in the last):
+Phases, in order (``BlockOptions.init = "chordal"``; with ``"given"`` the agent starts in the last):
 
 * ``rotation`` — chordal sweeps on the relaxed rotations (:meth:`DistributedChordal.rotation_step`);
 * ``translation`` — positions (13) sweeps with the projected rotations;
@@ -36,7 +37,8 @@ stalls.  ``ordered`` makes that so without a clock: :meth:`may_step` lets an
 agent take its step r + 1 only once its lower-id neighbours have published step r + 1 and its
 higher-id ones step r — asynchronous Gauss–Seidel in id order, neighbours never concurrent.
 
-Messages (:class:`StateMessage`): sender, version (its number of updates; receivers keep the
+Messages (:class:`~swarmpose.gauss_newton.messages.PoseState`): sender ``id``, version ``k`` (its
+number of updates; receivers keep the
 newest and drop older or repeated ones; the precedence rule reads it), phase, settled flag, and
 for the separator poses the receiver needs — ids, t ``(s, d)`` and a ``(s, d, d)`` matrix: ``M``
 in ``rotation``, ``R`` afterwards — 12 float64 per pose in 3-D.
@@ -48,15 +50,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmpose.gauss_newton.block.chordal import DistributedChordal
 from swarmpose.errors import SwarmposeError
+from swarmpose.gauss_newton.block.chordal import DistributedChordal
 from swarmpose.gauss_newton.block.step import SETTLED_DECREASE, BlockGaussNewton, StepReport
-from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.gauss_newton.messages import PoseState
+from swarmpose.gauss_newton.options import INITS
+from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES, ROTATION, TRANSLATION
 from swarmpose.geometry.rotation import project
-
-ROTATION, TRANSLATION, GAUSS_NEWTON = "rotation", "translation", "gauss-newton"
-PHASES = (ROTATION, TRANSLATION, GAUSS_NEWTON)
-INITS = ("chordal", "given")
+from swarmpose.problem.local_graph import LocalGraph
 # Settling thresholds of the chordal rotation and position sweeps (module docstring).
 ROTATION_TOLERANCE = 1e-4
 TRANSLATION_TOLERANCE = 1e-1
@@ -68,12 +69,12 @@ SOR_RELAXATION = 1.8
 
 
 @dataclass(frozen=True)
-class AgentOptions:
+class BlockOptions:
     """Initialisation (``chordal`` | ``given``: start Gauss–Newton from the scenario's estimate),
     the settling thresholds of the module docstring, the relaxation ω ∈ (0, 2) of every update —
     ω > 1 is block successive over-relaxation, ω = ½ the damping synchronous (Jacobi) updates
     need — and ``ordered``: whether the agent follows the Gauss–Seidel precedence rule of
-    :meth:`GaussNewtonAgent.may_step` (module docstring)."""
+    :meth:`BlockAgent.may_step` (module docstring)."""
 
     init: str = "chordal"
     rotation_tolerance: float = ROTATION_TOLERANCE
@@ -94,24 +95,6 @@ class AgentOptions:
             raise SwarmposeError(f"relaxation must be in (0, 2), got {self.relaxation}")
 
 
-@dataclass(frozen=True)
-class StateMessage:
-    """One agent's state for one neighbour (or for all: the union of their separators)."""
-
-    sender: int
-    version: int
-    phase: str
-    settled: bool
-    ids: np.ndarray
-    t: np.ndarray
-    R: np.ndarray
-
-    @property
-    def nbytes(self) -> int:
-        """Payload size as float64: ``s·(d + d²)·8`` (96 bytes a pose in 3-D; ids and header not counted)."""
-        return int(self.t.nbytes + self.R.nbytes)
-
-
 class ForeignPoses:
     """The latest separator values received, aligned with ``local.foreign``, and each neighbour's
     latest version, phase and settled flag."""
@@ -126,9 +109,10 @@ class ForeignPoses:
         self.phase = {a: ROTATION for a in local.neighbours}
         self.settled = {a: False for a in local.neighbours}
 
-    def receive(self, msg: StateMessage) -> bool:
-        """Store a message unless it is from a non-neighbour, of no known phase, or not newer; True if stored."""
-        if msg.sender not in self.version or msg.phase not in PHASES or msg.version <= self.version[msg.sender]:
+    def receive(self, msg: PoseState) -> bool:
+        """Store a message unless it is from a non-neighbour, of no known phase, or not newer (by its
+        version ``k``); True if stored."""
+        if msg.id not in self.version or msg.phase not in PHASES or msg.k <= self.version[msg.id]:
             return False
         slots = self.local.foreign_slots(msg.ids)
         keep = slots >= 0
@@ -141,9 +125,9 @@ class ForeignPoses:
             self.R[slots] = R
             unset = np.isnan(self.M[slots, 0, 0])
             self.M[slots[unset]] = R[unset]
-        self.version[msg.sender] = msg.version
-        self.phase[msg.sender] = msg.phase
-        self.settled[msg.sender] = msg.settled
+        self.version[msg.id] = msg.k
+        self.phase[msg.id] = msg.phase
+        self.settled[msg.id] = msg.settled
         return True
 
     @property
@@ -160,7 +144,7 @@ class ForeignPoses:
 
 @dataclass(frozen=True)
 class AgentStep:
-    """What one :meth:`GaussNewtonAgent.step` did: the phase it ran in, the block change (init
+    """What one :meth:`BlockAgent.step` did: the phase it ran in, the block change (init
     phases) or the Gauss–Newton report, whether it was settled, and the phase it is in now."""
 
     phase: str
@@ -170,7 +154,7 @@ class AgentStep:
     now: str
 
 
-class GaussNewtonAgent:
+class BlockAgent:
     """One agent of the ``gauss-newton`` estimator (module docstring).
 
     Use: send :meth:`message` to the neighbours at start-up, :meth:`receive` every message,
@@ -180,7 +164,7 @@ class GaussNewtonAgent:
     own poses.
     """
 
-    def __init__(self, local: LocalGraph, options: AgentOptions = AgentOptions()) -> None:
+    def __init__(self, local: LocalGraph, options: BlockOptions = BlockOptions()) -> None:
         options.check()
         self.local, self.options = local, options
         self.foreign = ForeignPoses(local)
@@ -223,7 +207,7 @@ class GaussNewtonAgent:
         r = self.version
         return all(v >= (r + 1 if a < self.agent else r) for a, v in self.foreign.version.items())
 
-    def receive(self, msg: StateMessage) -> bool:
+    def receive(self, msg: PoseState) -> bool:
         """Take a neighbour's message (older or repeated versions are ignored); True if stored."""
         return self.foreign.receive(msg)
 
@@ -234,7 +218,7 @@ class GaussNewtonAgent:
         assert self._init is not None
         return self._init.t, (self._init.M if self.phase == ROTATION else self._init.R)
 
-    def message(self, for_agent: int | None = None) -> StateMessage:
+    def message(self, for_agent: int | None = None) -> PoseState:
         """The state message for neighbour ``for_agent`` (its separator poses), or with ``None`` one
         message with the union of all neighbours' separators (a broadcast; receivers keep their ids)."""
         if for_agent is None:
@@ -243,7 +227,8 @@ class GaussNewtonAgent:
             ids = self.local.sends[for_agent]
         slots = self.local.own_slots(ids)
         t, M = self._payload()
-        return StateMessage(self.agent, self.version, self.phase, self.settled, ids, t[slots].copy(), M[slots].copy())
+        return PoseState(id=self.agent, k=self.version, phase=self.phase, settled=self.settled, ids=ids,
+                         t=t[slots].copy(), R=M[slots].copy())
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         """Current own ``(t, R)`` with rotations (the relaxed blocks projected during ``rotation``)."""

@@ -37,7 +37,7 @@ import numpy as np
 
 from swarmpose.gauss_newton.two_level.stages import Exchange, Gather, StageMessage, StageRunner
 from swarmpose.gauss_newton.block.step import SETTLED_DECREASE
-from swarmpose.gauss_newton.block.agent import GAUSS_NEWTON, ROTATION, TRANSLATION
+from swarmpose.gauss_newton.phases import FINISHED, GAUSS_NEWTON, ROTATION, TRANSLATION
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.pgo.cost import ISOTROPIC, sesync_cost
@@ -49,7 +49,6 @@ from swarmpose.gauss_newton.two_level.pcg import COARSE_FIRST, COARSE_MOST, MODE
 MAX_OUTER = 100
 # A Gauss–Newton solve may stop once CG lowers the model by at most this fraction of f per window.
 MODEL_TOLERANCE = 1e-12
-DONE = "done"
 
 
 class TwoLevelAgent:
@@ -130,7 +129,7 @@ class TwoLevelAgent:
             yield from self._positions()
             self.phase = GAUSS_NEWTON
         yield from self._gauss_newton()
-        self.phase = DONE
+        self.phase = FINISHED
 
     def _chordal_rotations(self):
         local, g, d = self.local, self.local.graph, self.local.dimension

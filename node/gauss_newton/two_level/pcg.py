@@ -47,8 +47,8 @@ CG_WINDOW = 5
 CG_MAX_ITERATIONS = 2000
 # Coarse modes: each agent keeps its modes with λ < MODE_THRESHOLD, computing first
 # ⌈COARSE_FIRST / K⌉ of them and at most min(⌈COARSE_MOST / K⌉, MODES_MOST) (K agents).  The cap:
-# the eigensolve and E's block rows grow like m²; garage in 4 agents with 320 modes an agent took
-# 63 s in processes against 37 s with 80, although it needed half the hops.
+# the eigensolve and E's block rows grow like m², which outweighs the hops saved beyond it
+# (measured in docs/distributed.md, "The two-level method").
 MODE_THRESHOLD = 1e-2
 COARSE_FIRST = 320
 COARSE_MOST = 1280
@@ -177,9 +177,6 @@ def _lowest_modes(system: LocalSystem, m: int) -> tuple[np.ndarray, np.ndarray]:
                                  v0=start)
     order = np.argsort(values)
     return values[order], vectors[:, order]
-    start = np.random.default_rng(0).normal(size=n)  # fixed: every run computes the same modes
-    _, V = spla.eigsh(system.internal.tocsc(), k=m, M=system.own.tocsc(), sigma=SHIFT, which="LM", v0=start)
-    return V
 
 
 @dataclass(frozen=True)

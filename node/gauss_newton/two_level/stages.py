@@ -65,12 +65,16 @@ class StagePayload:
 
 @dataclass(frozen=True)
 class StageMessage:
-    """An agent's message: its stage, the payload of that stage and of the previous one."""
+    """An agent's message: its stage, the payload of that stage and of the previous one; once on
+    the wire also the transport's incarnation, iteration and clock (:mod:`.messages`)."""
 
-    sender: int
+    id: int
     stage: int
     current: StagePayload
     previous: StagePayload | None
+    inc: int = 0
+    k: int = 0
+    stamp: float = 0.0
 
 
 class StageRunner:
@@ -115,11 +119,11 @@ class StageRunner:
 
     def receive(self, msg: StageMessage) -> None:
         """Keep the newest message of each neighbour agent (by stage)."""
-        held = self._inbox.get(msg.sender)
-        if msg.sender not in self.local.receives:
+        held = self._inbox.get(msg.id)
+        if msg.id not in self.local.receives:
             self.ignored += 1
         elif held is None or msg.stage >= held.stage:
-            self._inbox[msg.sender] = msg
+            self._inbox[msg.id] = msg
 
     def _payload(self, neighbour: int) -> StagePayload | None:
         msg = self._inbox.get(neighbour)

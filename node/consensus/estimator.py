@@ -1,0 +1,125 @@
+"""One agent running the consensus law (:mod:`.law`) behind the runtime's
+:class:`~swarmpose.runtime.estimator.Estimator` interface.
+
+At start-up the agent processes its raw measurements against its neighbours' (pairwise
+consistency (19)/(20)); then every iteration takes one Euler step of (1) with inputs (3b) and
+(21) (or (3a)) from the latest state received from each neighbour.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from swarmpose.consensus import law
+from swarmpose.consensus.law import Bundle, LocalMeasurements, build_local
+from swarmpose.consensus.messages import (
+    MeasurementSet, State, decode_measurements, decode_state, encode_measurements, encode_state,
+)
+from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
+from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import rotation
+from swarmpose.problem.local import LocalProblem
+from swarmpose.runtime.wire import Rejected
+
+
+class ConsensusEstimator:
+    """One agent running the consensus law.
+
+    Step size: ``ε_i = 1/(2·max(d_i, max_j d_j))`` over the agent and its neighbours (their
+    degrees come with their measurements at start-up) unless given.  This is
+    :func:`swarmpose.consensus.law.step_size` with the largest degree the agent can see: every
+    agent's self-weight ``1 − ε_i d_i`` stays ≥ ½, the condition for asynchronous
+    convergence with stale values; the equilibrium set does not depend on ε.
+    """
+
+    def __init__(self, problem: LocalProblem, mode: str = "pose", law: str = "21", consistency: str = "pairwise",
+                 step_size: float | None = None) -> None:
+        if mode not in MODES or law not in TRANSLATION_LAWS or consistency not in CONSISTENCY_OPTIONS:
+            raise SwarmposeError(f"unknown mode/law/consistency {mode}/{law}/{consistency}")
+        if mode == "translation" and problem.known_R is None:
+            raise SwarmposeError("translation mode holds rotations at their true values; the scenario has no truth")
+        if step_size is not None and not step_size > 0:
+            raise SwarmposeError(f"--step-size must be positive, got {step_size}")
+        self.problem = problem
+        self.mode, self.law, self.consistency = mode, law, consistency
+        self.eps = step_size
+        self._t = problem.initial_t.astype(np.float64).copy()
+        if mode == "translation":
+            self._x = rotation.log(problem.known_R)
+        else:
+            self._x = problem.initial_x.astype(np.float64).copy()
+        self.local: LocalMeasurements | None = None
+        self._residual = float("nan")
+        self.agent = problem.agent
+        self.neighbours = problem.neighbours.tolist()
+        self.handshake = True
+        self.lockstep = False
+
+    def decode_state(self, payload: bytes, key_id: int) -> State | Rejected:
+        return decode_state(payload, key_id, self.problem.dimension)
+
+    def decode_measurements(self, payload: bytes, key_id: int) -> MeasurementSet | Rejected:
+        return decode_measurements(payload, key_id)
+
+    def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
+        return encode_state(self.agent, inc, k, self._t, self._x, stamp)
+
+    def meas_payload(self) -> bytes:
+        p = self.problem
+        return encode_measurements(p.agent, p.dimension, p.to, p.t, p.R, **self.settings())
+
+    def estimate_payload(self) -> None:
+        return None
+
+    def settings(self) -> dict[str, Any]:
+        """What the agent announces with its measurements (so peers and observer agree)."""
+        return {"estimator": "consensus", "mode": self.mode, "law": self.law, "consistency": self.consistency,
+                "known_R": self.problem.known_R if self.mode == "translation" else None}
+
+    def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
+        p = self.problem
+        known = None
+        if self.mode == "translation":
+            missing = [j for j, m in neighbour_measurements.items() if m.known_R is None]
+            if missing:
+                raise SwarmposeError(f"agent {p.agent}: neighbours {missing} did not send their known rotation")
+            known = {p.agent: p.known_R, **{j: m.known_R for j, m in neighbour_measurements.items()}}
+        self.local = build_local(p.agent, Bundle(to=p.to, t=p.t, R=p.R), neighbour_measurements, self.consistency, known)
+        if self.eps is None:
+            degrees = [self.local.degree] + [len(np.unique(m.to)) for m in neighbour_measurements.values()]
+            self.eps = law.step_size(max(degrees))
+
+    def resume(self, own_state: State) -> None:
+        """Continue from a published estimate; in ``translation`` mode the rotation stays the known one."""
+        self._t = own_state.t.copy()
+        if self.mode != "translation":
+            self._x = own_state.x.copy()
+
+    def step(self, latest: Mapping[int, State], scale: float = 1.0) -> None:
+        assert self.local is not None, "start() must run before step()"
+        nbrs = self.local.neighbours.tolist()
+        t_nb = np.stack([latest[j].t for j in nbrs])
+        x_nb = np.stack([latest[j].x for j in nbrs])
+        with np.errstate(all="ignore"):
+            t_dot, x_dot = law.velocities(self.local, self._t, self._x, t_nb, x_nb, self.mode, self.law)
+            t_new, x_new = self._t + scale * self.eps * t_dot, self._x + scale * self.eps * x_dot
+        self._residual = float(np.sqrt(np.sum(t_dot**2) + np.sum(x_dot**2)))
+        if np.all(np.isfinite(t_new)) and np.all(np.isfinite(x_new)):
+            # finite but absurd neighbour values (the wire admits any finite float) can overflow the
+            # law; such a step is not taken, so the estimate stays finite and recovers with sane values
+            self._t, self._x = t_new, x_new
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t
+
+    @property
+    def x(self) -> np.ndarray:
+        return self._x
+
+    def residual(self) -> float:
+        return self._residual
+

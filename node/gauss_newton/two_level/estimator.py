@@ -1,0 +1,77 @@
+"""The two-level method behind the runtime's :class:`~swarmpose.runtime.estimator.Estimator` interface."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from typing import Any
+
+from swarmpose.gauss_newton.messages import PoseMeasurementSet, decode_pose_measurements, encode_pose_state, pose_measurements
+from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
+from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
+from swarmpose.gauss_newton.two_level.stages import StageMessage
+from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.runtime.wire import Rejected
+
+
+class TwoLevelEstimator:
+    """One robot-trajectory agent running the ``two-level`` method of the ``gauss-newton`` estimator.
+
+    The maths is :class:`~swarmpose.gauss_newton.two_level.agent.TwoLevelAgent` (the chordal start
+    and PS, every linear system solved by two-level conjugate gradients over bulk-synchronous
+    stages).  Its state message is the stage message (:mod:`.messages`); ``meas`` and ``estimate``
+    are those of the block method, so the observer treats both alike.  A step hands every
+    neighbour's newest message to the stage runner and completes what it can; the transport's
+    heartbeat re-sends the latest message, which is all a lost one costs.
+    """
+
+    def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal") -> None:
+        self.local = local
+        self.agent = local.agent
+        self.neighbours = list(local.neighbours)
+        self.handshake = False
+        self.lockstep = True
+        self.method = TwoLevelAgent(local, team, init)
+        self._reported = False
+        self._meas = pose_measurements(local)
+
+    def decode_state(self, payload: bytes, key_id: int) -> StageMessage | Rejected:
+        return decode_stage_state(payload, key_id)
+
+    def decode_measurements(self, payload: bytes, key_id: int) -> PoseMeasurementSet | Rejected:
+        return decode_pose_measurements(payload, key_id)
+
+    def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
+        msg = self.method.message()
+        return encode_stage_state(self.agent, inc, k, stamp, msg.stage, msg.current, msg.previous)
+
+    def meas_payload(self) -> bytes:
+        return self._meas
+
+    def estimate_payload(self) -> bytes:
+        t, R = self.method.estimate()
+        runner = self.method.runner
+        return encode_pose_state(self.agent, 0, runner.stage, 0.0, self.method.phase,
+                                 runner.done and runner.failure is None, self.local.poses, t, R)
+
+    def start(self, neighbour_measurements: Mapping[int, Any]) -> None:
+        """Nothing to exchange: the local graph came with the agent's own data."""
+
+    def resume(self, own_state: StageMessage) -> None:
+        """Stages run in lock-step from the start: a restarted agent cannot take up a stage again."""
+
+    def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
+        """Whether a stage was completed or the gather in progress learnt a contribution."""
+        for msg in latest.values():
+            self.method.receive(msg)
+        progressed = self.method.advance()
+        failure = self.method.runner.failure
+        if failure is not None and not self._reported:
+            self._reported = True
+            print(f"agent {self.agent}: two-level stages stopped ({failure}); keeping the last estimate",
+                  file=sys.stderr, flush=True)
+        return progressed
+
+    def residual(self) -> float:
+        """The team's cost at the last accepted Gauss–Newton step (NaN before)."""
+        return float("nan") if self.method.cost is None else self.method.cost

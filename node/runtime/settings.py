@@ -1,0 +1,110 @@
+"""An agent's settings as one typed object: the estimator, its family's options, rate, lease, faults.
+
+The ``agent`` command parses them, ``spawn`` and the benchmarks hold them and pass them on to
+each child (:meth:`AgentSettings.argv`), and :func:`make_agent` turns them into a running
+:class:`~swarmpose.runtime.agent.Agent`; the flags are declared once, on the fields
+(:mod:`swarmpose.runtime.flags`).
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from swarmpose.families import FAMILIES, family
+from swarmpose.runtime import zconfig
+from swarmpose.runtime.agent import Agent, RuntimeOptions
+from swarmpose.runtime.faults import Delay, Pause, ReceiveFaults
+from swarmpose.runtime.flags import add_flags, flag, from_namespace, to_argv
+from swarmpose.runtime.security import Security
+
+if TYPE_CHECKING:
+    from swarmpose.problem.agent_file import AgentData
+
+
+@dataclass(frozen=True)
+class FaultSettings:
+    """Fault injection and robustness flags of an agent (``--loss``, ``--delay``, …)."""
+
+    loss: float = flag(0.0, "--loss", "drop each received state with probability P", metavar="P")
+    delay: str | None = flag(None, "--delay", "delay received states by MS ± JITTER ms", metavar="MS[:JITTER]")
+    pause_after: str | None = flag(None, "--pause-after", "after iteration K stop updating and publishing for "
+                                   "SECONDS", metavar="K:SECONDS")
+    stale_after: float = flag(1.0, "--stale-after", "report a silent neighbour as stale after S seconds (its last "
+                              "value is still used)", metavar="S")
+    telemetry: str | None = flag(None, "--telemetry", "append a per-iteration CSV to DIR/agent_<id>.csv",
+                                 metavar="DIR")
+    no_resume: bool = flag(False, "--no-resume", "start from the scenario's initial estimate even if neighbours "
+                           "hold a newer one", switch=True)
+
+
+@dataclass(frozen=True)
+class AgentSettings:
+    """Everything that decides how an agent estimates, besides where it connects.
+
+    ``family_options`` are the options of the chosen estimator's family
+    (:class:`~swarmpose.consensus.options.ConsensusOptions`,
+    :class:`~swarmpose.gauss_newton.options.GaussNewtonOptions`); None means its defaults.
+    """
+
+    estimator: str = flag("consensus", "--estimator", "consensus (the paper's law) or gauss-newton (distributed "
+                          "maximum likelihood of robot trajectories: the scenario's owner map)",
+                          choices=tuple(FAMILIES))
+    rate: float | None = flag(None, "--rate", "update rate in Hz; 0 = as fast as possible (default 100, and 0 for "
+                              "the lock-step --gn-method two-level, whose stages only wait for messages)",
+                              metavar="HZ")
+    lease_ms: int = flag(zconfig.DEFAULT_LEASE_MS, "--lease-ms", "Zenoh link lease: a frozen agent is seen as gone "
+                         "after about this long")
+    faults: FaultSettings = field(default_factory=FaultSettings)
+    family_options: Any = None
+
+    def options(self) -> Any:
+        """The estimator family's options (its defaults when none were given)."""
+        if self.family_options is not None:
+            return self.family_options
+        return family(self.estimator).options()
+
+    def rate_hz(self) -> float:
+        """``--rate``, else the family's default for its options."""
+        return self.rate if self.rate is not None else family(self.estimator).default_rate_hz(self.options())
+
+    def argv(self) -> list[str]:
+        """The agent flags that reproduce these settings in a child process."""
+        return [*to_argv(self), *to_argv(self.faults), *to_argv(self.options())]
+
+    @staticmethod
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        """The flags of every field: estimator, rate, lease, each family's options, faults."""
+        add_flags(parser, AgentSettings)
+        for name in FAMILIES:
+            add_flags(parser.add_argument_group(f"{name} estimator"), family(name).options)
+        add_flags(parser.add_argument_group("faults and robustness"), FaultSettings)
+
+    @staticmethod
+    def from_namespace(args: argparse.Namespace) -> AgentSettings:
+        """The settings of parsed :meth:`add_arguments` flags."""
+        options = from_namespace(family(args.estimator).options, args)
+        return from_namespace(AgentSettings, args, faults=from_namespace(FaultSettings, args), family_options=options)
+
+    def runtime(self, namespace: str = "default", connect: list[str] | None = None, config_file: str | None = None,
+                security: Security | None = None, handshake_timeout_s: float = 30.0,
+                seed: int | None = None) -> RuntimeOptions:
+        """The agent process's run-time options for these settings and the given connection."""
+        f = self.faults
+        return RuntimeOptions(
+            namespace=namespace, connect=list(connect or []), config_file=config_file, rate_hz=self.rate_hz(),
+            lease_ms=self.lease_ms, handshake_timeout_s=handshake_timeout_s, stale_after_s=f.stale_after,
+            faults=ReceiveFaults(f.loss, Delay.parse(f.delay) if f.delay else Delay(), seed),
+            pause=Pause.parse(f.pause_after) if f.pause_after else None, telemetry_dir=f.telemetry,
+            resume=not f.no_resume, security=security)
+
+
+def make_agent(data: AgentData, settings: AgentSettings = AgentSettings(), **connection: Any) -> Agent:
+    """An agent process's :class:`Agent`, built from its data (a scenario and id, or a per-agent
+    file) and settings; ``connection`` are the keywords of :meth:`AgentSettings.runtime`
+    (``namespace``, ``connect``, ``config_file``, ``security``, ``handshake_timeout_s``, ``seed``).
+
+    ``agent.run()`` blocks until ``agent.stop()`` (from another thread) or a signal handler."""
+    estimator = family(settings.estimator).make_estimator(data, settings.options())
+    return Agent(estimator, settings.runtime(**connection))

@@ -1,0 +1,124 @@
+"""``spawn``: a whole team as local processes — a router, one agent process per agent, the observer.
+
+:func:`spawn` starts a router on a free loopback port (unless ``connect`` names one), one agent
+process per agent of the scenario, and the observer in this process; it returns the
+observer's verdict and report.  Whatever happens — convergence, Ctrl-C, SIGTERM, a crashed
+child, an exception — every child it started is stopped before it returns.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from swarmpose.errors import SwarmposeError
+from swarmpose.problem.scenario import load_scenario
+from swarmpose.runtime.settings import AgentSettings
+from swarmpose.tools.launch.fault_schedule import AGENT_ACTIONS, FaultEvent, load_schedule
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.observer import ObserveOptions, Observer
+from swarmpose.tools.observe.watch import observe
+from swarmpose.tools.verdicts import TeamResult
+
+ROUTER_START_TIMEOUT_S = 15.0
+
+
+@dataclass(frozen=True)
+class SpawnOptions:
+    """How :func:`spawn` runs a team: its namespace, router, logs, fault schedule, the agents' settings
+    and the observer's judgement (``tol``, ``timeout_s``)."""
+
+    namespace: str = "default"
+    connect: str | None = None  # an existing router to use instead of starting one
+    logs: str | None = None  # directory for the children's logs (default: a new temporary one)
+    faults: str | None = None  # fault schedule file (swarmpose.tools.launch.fault_schedule)
+    seed: int | None = None  # seed of the injected faults: agent i gets seed·1000 + i
+    agent: AgentSettings = field(default_factory=AgentSettings)
+    tol: float = 1e-6
+    timeout_s: float = 60.0
+
+
+class TeamAborted(SwarmposeError):
+    """A child crashed: spawn stopped every process.  ``result`` holds the report up to then."""
+
+    def __init__(self, result: TeamResult) -> None:
+        super().__init__(f"spawn stopped every process: {result.report['aborted']}")
+        self.result = result
+
+
+class FaultRunner:
+    """Applies a fault schedule to the children, timed from the team's first all-alive moment."""
+
+    def __init__(self, group: ProcessGroup, events: list[FaultEvent]) -> None:
+        self.group = group
+        self.pending = list(events)
+        self.applied: list[dict] = []
+
+    def tick(self, observer: Observer) -> None:
+        start = observer.first_all_alive_s
+        if start is None:
+            return
+        now = observer.elapsed()
+        while self.pending and now - start >= self.pending[0].at:
+            event = self.pending.pop(0)
+            if event.action in AGENT_ACTIONS:
+                self.group.signal(event.target, AGENT_ACTIONS[event.action],
+                                  expected_exit=event.action in ("kill", "term"))
+            elif event.action == "kill-router":
+                self.group.signal("router", AGENT_ACTIONS["kill"])
+            else:
+                self.group.restart(event.target)
+            self.applied.append({"at": event.at, "t": now, "action": event.action, "agent": event.agent})
+
+    def running(self) -> bool:
+        return bool(self.pending)
+
+
+def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard: bool = False,
+          before_stop: Callable[[ProcessGroup, dict], None] | None = None) -> TeamResult:
+    """Start the team of ``scenario_path``, observe it to a verdict, stop it.
+
+    ``before_stop(group, report)`` runs after the verdict while every child still runs
+    (benchmarks sample the children's CPU time and memory there).  Raises :class:`TeamAborted`
+    (after stopping everything) when a child crashed.
+    """
+    scenario = load_scenario(scenario_path)
+    agents = scenario.agents()
+    schedule = load_schedule(options.faults, agents) if options.faults else []
+    if any(e.action.endswith("router") for e in schedule) and options.connect:
+        raise SwarmposeError("a fault schedule that kills the router needs spawn's own router (no --connect)")
+    settings = options.agent
+    with ProcessGroup(options.logs) as group:
+        if options.connect:
+            endpoint = options.connect
+        else:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(settings.lease_ms)])
+            group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
+        common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
+                  *settings.argv()]
+        for a in agents:
+            seed = ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else []
+            group.start(f"agent-{a}", ["agent", "--id", str(a), *common, *seed])
+        faults = FaultRunner(group, schedule)
+
+        def abort() -> str | None:
+            crashed = group.crashed()
+            if crashed:
+                c = crashed[0]
+                return f"{c.name} exited with code {c.popen.returncode}: {c.tail(3)}"
+            return None
+
+        watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
+                               tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
+                               scenario_path=str(scenario_path))
+        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=faults.tick, hold=faults.running)
+        result.report["logs"] = str(group.log_dir)
+        result.report["faults_applied"] = faults.applied
+        if before_stop is not None:
+            before_stop(group, result.report)
+    if result.report.get("aborted"):
+        raise TeamAborted(result)
+    return result
+
+
