@@ -44,13 +44,14 @@ _API = {
     "Solution": "swarmpose.pgo.pipeline",
     "simulate": "swarmpose.tools.simulation",
     "SimulateOptions": "swarmpose.tools.simulation",
-    "AsyncOptions": "swarmpose.tools.simulation.consensus",
+    "AsyncOptions": "swarmpose.tools.simulation.events",
     "spawn": "swarmpose.tools.launch.spawn",
     "SpawnOptions": "swarmpose.tools.launch.spawn",
     "demo": "swarmpose.tools.launch.demo",
     "observe": "swarmpose.tools.observe.watch",
     "ObserveOptions": "swarmpose.tools.observe.observer",
     "TeamResult": "swarmpose.tools.verdicts",
+    "free_port": "swarmpose.tools.launch.processes",
     "Agent": "swarmpose.runtime.agent",
     "RuntimeOptions": "swarmpose.runtime.agent",
     "AgentSettings": "swarmpose.runtime.settings",
@@ -88,6 +89,7 @@ __all__ = [
     "observe",
     "ObserveOptions",
     "TeamResult",
+    "free_port",
     "Agent",
     "RuntimeOptions",
     "AgentSettings",
@@ -112,12 +114,13 @@ if TYPE_CHECKING:
     from swarmpose.tools.formats.g2o import read_g2o, write_g2o
     from swarmpose.tools.formats.tum import write_tum
     from swarmpose.tools.launch.demo import demo
+    from swarmpose.tools.launch.processes import free_port
     from swarmpose.tools.launch.spawn import SpawnOptions, spawn
     from swarmpose.tools.observe.observer import ObserveOptions
     from swarmpose.tools.observe.watch import observe
     from swarmpose.tools.scenarios.generators import from_g2o, grid, paper_ring, random_geometric
     from swarmpose.tools.simulation import SimulateOptions, simulate
-    from swarmpose.tools.simulation.consensus import AsyncOptions
+    from swarmpose.tools.simulation.events import AsyncOptions
     from swarmpose.tools.verdicts import TeamResult
 
 

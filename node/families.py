@@ -68,6 +68,9 @@ class Judge(Protocol):
     def extra_report(self, estimates: Mapping[int, Any]) -> dict[str, Any]:
         """Further report keys of the family (e.g. costs)."""
 
+    def diagnosis(self, tol: float) -> str:
+        """One line on what the team is judged against (the dashboard's footer, the report)."""
+
     @property
     def violation(self) -> dict[str, float] | None:
         """Minimal-consistency violation of the offsets in use (None where it has no meaning)."""
@@ -90,7 +93,7 @@ class EstimatorFamily:
     """
 
     name: str
-    options: type
+    options: type[Any]
     default_rate_hz: Callable[[Any], float]
     make_estimator: Callable[[AgentData, Any], Estimator]
     decode_measurements: Callable[[bytes, int], Any]

@@ -14,6 +14,7 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -35,12 +36,14 @@ def scenario_file(tmp_path: Path) -> Callable[..., Path]:
     ``kind`` is ``paper-ring``, ``grid`` (kwargs ``width``, ``height``) or
     ``random-geometric``; the scenario is saved as ``tmp_path/<name or kind>.json``.
     """
-    from swarmpose.problem.scenario import save_scenario
+    from swarmpose.problem.scenario import Scenario, save_scenario
     from swarmpose.tools.scenarios import generators
 
-    makers = {"paper-ring": generators.paper_ring, "grid": generators.grid, "random-geometric": generators.random_geometric}
+    makers: dict[str, Callable[..., Scenario]] = {
+        "paper-ring": generators.paper_ring, "grid": generators.grid, "random-geometric": generators.random_geometric,
+    }
 
-    def make(kind: str = "paper-ring", name: str | None = None, **kwargs) -> Path:
+    def make(kind: str = "paper-ring", name: str | None = None, **kwargs: Any) -> Path:
         scenario = makers[kind](**kwargs)
         path = tmp_path / f"{name or kind}.json"
         save_scenario(scenario, path)

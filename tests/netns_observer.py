@@ -15,11 +15,11 @@ import signal
 import threading
 import time
 
+from swarmpose.consensus.judge import ConsensusJudge
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.tools.observe.feed import TeamFeed
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
-from swarmpose.consensus.judge import ConsensusJudge
 
 
 def main() -> int:

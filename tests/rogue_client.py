@@ -14,16 +14,29 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from swarmpose.consensus import messages
-
-from swarmpose.runtime import wire, zconfig
 from swarmpose.errors import SwarmposeError
+from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import Security
 
+if TYPE_CHECKING:
+    import zenoh
+
 CONNECT_TIMEOUT_MS = 500
+
+
+def _replier(key: str, payload: bytes) -> Callable[[zenoh.Query], None]:
+    """A queryable callback answering every query with ``payload`` under ``key``."""
+
+    def reply(query: zenoh.Query) -> None:
+        query.reply(key, payload)
+
+    return reply
 
 
 def main(spec_path: str) -> int:
@@ -53,7 +66,7 @@ def main(spec_path: str) -> int:
                                                      np.eye(3)[None], estimator="consensus", mode="pose", law="21",
                                                      consistency="pairwise", known_R=None)
                 queryable = session.declare_queryable(f"{prefix}/agent/{extra}/meas",
-                                                      lambda q: q.reply(f"{prefix}/agent/{extra}/meas", fake_meas))
+                                                      _replier(f"{prefix}/agent/{extra}/meas", fake_meas))
                 until = min(deadline, time.monotonic() + 1.0)
                 k = 10**6
                 while time.monotonic() < until:

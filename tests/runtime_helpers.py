@@ -1,4 +1,5 @@
-"""Helpers for the multi-process tests: run swarmpose commands, find leftover processes."""
+"""Helpers for the multi-process tests: run swarmpose commands, find leftover processes; and
+:func:`accepted`, a decoded message that must not be a rejection."""
 
 from __future__ import annotations
 
@@ -9,10 +10,20 @@ import sys
 import time
 import uuid
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
+from swarmpose.runtime.wire import Rejected
+
 REPO = Path(__file__).resolve().parents[1]
+T = TypeVar("T")
+
+
+def accepted(decoded: T | Rejected) -> T:
+    """A decoder's result that the test expects to be accepted (asserts it is no :class:`Rejected`)."""
+    assert not isinstance(decoded, Rejected), decoded
+    return decoded
 
 
 def unique_namespace(prefix: str = "t") -> str:
@@ -21,8 +32,8 @@ def unique_namespace(prefix: str = "t") -> str:
 
 def swarmpose(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     """Run ``swarmpose ARGS`` with this interpreter; the child is killed on timeout."""
-    return subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", *args], cwd=REPO, capture_output=True,
+                          text=True, timeout=timeout)
 
 
 def processes_matching(needle: str) -> list[str]:
@@ -72,8 +83,8 @@ def spawn_team(scenario: Path, tmp_path: Path, *extra: str, timeout: float = 60.
 def distance_to_equilibrium_set(scenario: Path, report: dict, mode: str = "pose") -> float:
     """The reported estimates' relative distance to the simulator's own Theorem 3 set, computed
     from the scenario file (not from what the network said)."""
-    from swarmpose.problem.scenario import load_scenario
     from swarmpose.consensus.problem import build_problem, evaluate
+    from swarmpose.problem.scenario import load_scenario
 
     problem = build_problem(load_scenario(scenario), mode=mode)
     est = sorted(report["estimates"], key=lambda e: e["id"])

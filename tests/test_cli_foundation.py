@@ -186,14 +186,18 @@ def test_scenario_from_g2o_cli(g2o_file, tmp_path, run_cli):
     assert code == 0 and err == ""
     assert stdout.strip() == f"wrote {out}: loop-2agents, 4 poses, 2 agents, 8 measurements"
     s = load_scenario(out)
+    assert s.owner is not None and s.derived is not None
     assert s.owner.tolist() == [0, 0, 1, 1] and int(s.derived.sum()) == 4
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["scenario", "make", "paper-ring", "--agents", "2"], "swarmpose scenario: error: paper-ring needs at least 3 agents"),
+    (["scenario", "make", "paper-ring", "--agents", "2"],
+     "swarmpose scenario: error: paper-ring needs at least 3 agents"),
     (["scenario", "from-g2o", "{src}", "--agents", "0"], "swarmpose scenario: error: --agents must be at least 1"),
-    (["scenario", "from-g2o", "{src}", "--agents", "9"], "swarmpose scenario: error: --agents must be in [1, 2], got 9"),
-    (["scenario", "from-g2o", "{missing}"], "swarmpose scenario: error: {missing}: cannot read: No such file or directory"),
+    (["scenario", "from-g2o", "{src}", "--agents", "9"],
+     "swarmpose scenario: error: --agents must be in [1, 2], got 9"),
+    (["scenario", "from-g2o", "{missing}"],
+     "swarmpose scenario: error: {missing}: cannot read: No such file or directory"),
 ])
 def test_scenario_errors_are_one_line(g2o_file, tmp_path, run_cli, argv, message):
     fill = {"src": str(g2o_file([edge(0, 1)])), "missing": str(tmp_path / "missing.g2o")}

@@ -9,15 +9,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.geometry import so2, so3
-from swarmpose.consensus.law import locals_from_graph, stack
 from swarmpose.consensus.consistency import fuse_graph, global_violation, pairwise_violation, yaw_windings
 from swarmpose.consensus.equilibrium import minimal_violation
+from swarmpose.consensus.law import locals_from_graph, stack
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import so2, so3
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.scenarios.generators import grid, paper_ring, random_geometric
 
 
-def _perturb(graph, k: int, angle: float, shift: np.ndarray):
+def _perturb(graph: PoseGraph, k: int, angle: float, shift: np.ndarray) -> PoseGraph:
     """The graph with measurement k turned by ``angle`` about x and moved by ``shift``."""
     R = graph.R.copy()
     t = graph.t.copy()
@@ -85,8 +87,9 @@ def test_yaw_windings_detect_a_cycle_that_wraps() -> None:
         yaw_windings(paper_ring(5).measurements)
 
 
-def _with_yaws(sc, yaws: np.ndarray):
+def _with_yaws(sc: Scenario, yaws: np.ndarray) -> Scenario:
     """The noise-free 2-D scenario with the given true yaws (measurements regenerated)."""
+    assert sc.truth_t is not None
     R = so2.exp(yaws)
     g = sc.measurements
     Ri = R[g.i]

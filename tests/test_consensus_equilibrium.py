@@ -9,12 +9,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.consensus.law import locals_from_graph, stack
 from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation
+from swarmpose.consensus.law import locals_from_graph, stack
+from swarmpose.consensus.problem import build_problem
 from swarmpose.errors import DisconnectedGraphError
 from swarmpose.problem.graph import laplacian
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
-from swarmpose.consensus.problem import build_problem
 from swarmpose.tools.simulation.consensus import run_sync
 
 
@@ -91,9 +91,10 @@ def test_translation_mode_converges_to_the_theorem_3_point_and_keeps_the_mean() 
     assert run.converged
     # Independent: the least-squares solution of t_j − t_i = R_i t̃'_ij with the initial mean.
     S = problem.stacked
+    assert sc.truth_R is not None
     rows = []
     rhs = []
-    for a, b, off in zip(S.agent, S.neighbour, S.t_offset):
+    for a, b, off in zip(S.agent, S.neighbour, S.t_offset, strict=True):
         row = np.zeros(5)
         row[b], row[a] = 1.0, -1.0
         rows.append(row)
@@ -113,6 +114,7 @@ def test_broken_edge_drift_is_predicted(law: str) -> None:
     problem = build_problem(paper_ring(5, seed=1), "translation", "broken-edge", law)
     run = run_sync(problem, steps=400, tol=1e-12)
     assert not run.converged and not run.final.consistent
+    assert run.final.delta_t is not None and problem.truth_R is not None
     predicted = drift(run.final.delta_t, run.eps)
     measured, _ = run.measured_drift()
     assert np.linalg.norm(measured - predicted) < 0.01 * np.linalg.norm(predicted)
@@ -129,6 +131,7 @@ def test_2d_rotation_drift_is_exact() -> None:
     problem = build_problem(paper_ring(5, seed=2, dimension=2), "rotation", "broken-edge")
     run = run_sync(problem, steps=300, tol=1e-12)
     _, measured = run.measured_drift()
+    assert run.final.delta_x is not None
     predicted = drift(run.final.delta_x, run.eps)
     assert np.linalg.norm(measured - predicted) < 1e-9 * np.linalg.norm(predicted)
 

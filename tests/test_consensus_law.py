@@ -7,12 +7,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.geometry import so3
-from swarmpose.consensus.law import Bundle, build_local, locals_from_graph, stack, step, step_size, velocities
 from swarmpose.consensus.consistency import BROKEN_EDGE_FACTOR, fuse, pairwise_rotations
+from swarmpose.consensus.law import Bundle, build_local, locals_from_graph, stack, step, step_size, velocities
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import so3
 from swarmpose.problem.graph import laplacian, laplacian_extremes
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
+from tests.runtime_helpers import accepted
 
 seeds = st.integers(min_value=0, max_value=10_000)
 
@@ -58,6 +59,7 @@ def test_rotation_velocity_is_interaction_matrix_times_omega() -> None:
 def test_laws_21_and_3a_agree_in_translation_mode() -> None:
     """With the true relative rotations in (20), (3a) and (21) give the same offsets."""
     sc = paper_ring(5, seed=4)
+    assert sc.truth_R is not None
     S = stack(locals_from_graph(sc.measurements, "pairwise", sc.truth_R))
     x = so3.log(sc.truth_R)
     np.testing.assert_allclose(S.translation_offsets(x, "21"), S.translation_offsets(x, "3a"), atol=1e-13)
@@ -76,6 +78,7 @@ def test_law_21_offsets_cancel_for_any_rotation_estimates(scene_seed: int, state
 def test_velocities_vanish_at_the_truth_without_noise() -> None:
     sc = paper_ring(5, seed=5, noise_t=0.0, noise_r_deg=0.0, dimension=2, spread_deg=40)
     S = stack(locals_from_graph(sc.measurements))
+    assert sc.truth_t is not None and sc.truth_R is not None
     x = np.array([np.arctan2(R[1, 0], R[0, 0]) for R in sc.truth_R])[:, None]
     t_dot, x_dot = S.velocities(sc.truth_t, x, "pose")
     assert np.abs(t_dot).max() < 1e-14 and np.abs(x_dot).max() < 1e-14
@@ -88,7 +91,9 @@ def test_fusion_of_two_rotations_is_the_geodesic_midpoint(seed: int) -> None:
     R1 = so3.random_rotations(rng)
     R2 = R1 @ so3.exp(rng.normal(size=3) * 0.5)
     t = rng.normal(size=(2, 3))
-    tf, Rf, kappa, tau = fuse(np.zeros(2, dtype=np.int64), t, np.stack([R1, R2]), np.array([2.0, 2.0]), np.array([1.0, 3.0]))
+    tf, Rf, kappa, tau = fuse(
+        np.zeros(2, dtype=np.int64), t, np.stack([R1, R2]), np.array([2.0, 2.0]), np.array([1.0, 3.0])
+    )
     midpoint = R1 @ so3.exp(0.5 * so3.log(R1.T @ R2))
     np.testing.assert_allclose(Rf[0], midpoint, atol=1e-12)
     np.testing.assert_allclose(tf[0], (t[0] + 3 * t[1]) / 4, atol=1e-15)
@@ -102,7 +107,8 @@ def test_repeated_identical_measurements_fuse_to_the_single_one() -> None:
     twice = {}
     for v in range(5):
         rows = np.flatnonzero(g.i == v)
-        twice[v] = Bundle(to=np.repeat(g.j[rows], 3), t=np.repeat(g.t[rows], 3, axis=0), R=np.repeat(g.R[rows], 3, axis=0))
+        twice[v] = Bundle(to=np.repeat(g.j[rows], 3), t=np.repeat(g.t[rows], 3, axis=0),
+                          R=np.repeat(g.R[rows], 3, axis=0))
     for v in range(5):
         nbrs = np.unique(twice[v].to).tolist()
         loc = build_local(v, twice[v], {j: twice[j] for j in nbrs})
@@ -180,19 +186,18 @@ def test_the_agent_estimator_never_takes_a_non_finite_step() -> None:
     """Neighbour values that are finite (so the wire admits them) but absurd overflow the law: the
     step is not taken and the estimate stays what it was; with sane values it moves again."""
     from swarmpose.consensus import messages
-    from swarmpose.runtime import wire
     from swarmpose.consensus.estimator import ConsensusEstimator
     from swarmpose.problem.local import local_problem
 
     scenario = paper_ring(5, seed=1)
     agents = {a: ConsensusEstimator(local_problem(scenario, a)) for a in range(5)}
     me = agents[0]
-    me.start({j: messages.decode_measurements(agents[j].meas_payload(), j) for j in me.neighbours})
+    me.start({j: accepted(messages.decode_measurements(agents[j].meas_payload(), j)) for j in me.neighbours})
     t0, x0 = me.t.copy(), me.x.copy()
     absurd = {j: messages.State(id=j, inc=1, k=1, t=np.full(3, 1e308), x=np.full(3, 1e308), stamp=0.0)
               for j in me.neighbours}
     me.step(absurd)
     assert np.array_equal(me.t, t0) and np.array_equal(me.x, x0)
-    sane = {j: messages.decode_state(agents[j].state_payload(1, 1, 0.0), j) for j in me.neighbours}
+    sane = {j: accepted(messages.decode_state(agents[j].state_payload(1, 1, 0.0), j)) for j in me.neighbours}
     me.step(sane)
     assert np.all(np.isfinite(me.t)) and not np.array_equal(me.t, t0)

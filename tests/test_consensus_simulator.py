@@ -1,22 +1,34 @@
-"""The simulator (swarmpose.tools.simulation.consensus): convergence sync/async, divergence, 2-D truth, error to truth."""
+"""The simulator (swarmpose.tools.simulation.consensus): convergence sync/async, divergence, 2-D truth,
+error to truth."""
 
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from swarmpose.geometry import so2, so3
 from swarmpose.consensus.consistency import yaw_windings
+from swarmpose.consensus.problem import Problem, build_problem
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import so2, so3
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
-from swarmpose.consensus.problem import build_problem
-from swarmpose.tools.simulation.consensus import AsyncOptions, error_to_truth, run_async, run_sync
+from swarmpose.tools.simulation.consensus import error_to_truth, run_async, run_sync
+from swarmpose.tools.simulation.events import AsyncOptions
 
 LOSSY = AsyncOptions(rate_spread=0.3, jitter=0.3, drop=0.1, delay=0.5, seed=3)
+
+
+def truth_error(problem: Problem, t: np.ndarray, x: np.ndarray, measurements: PoseGraph) -> dict[str, Any]:
+    """:func:`error_to_truth` of a scenario that has its truth: ``{statistic: {"rms", "max"}}``
+    (and the ``alignment`` phrase)."""
+    err = error_to_truth(problem, t, x, measurements)
+    assert err is not None
+    return err
 
 
 @pytest.mark.parametrize("mode", ["rotation", "pose"])
@@ -36,6 +48,7 @@ def test_rotation_and_pose_converge_sync_and_async(mode: str, seed: int) -> None
 def test_async_translation_mode_converges_to_the_set() -> None:
     problem = build_problem(paper_ring(5, seed=2), "translation", "pairwise")
     run = run_async(problem, steps=2000, tol=1e-9, options=LOSSY)
+    assert run.final.distance_t_set is not None  # measured in translation mode
     assert run.converged and run.final.distance_t_set < 1e-9
 
 
@@ -44,6 +57,7 @@ def test_law_3a_in_pose_mode_is_not_minimally_consistent() -> None:
     problem = build_problem(paper_ring(5, seed=0), "pose", "pairwise", "3a")
     run = run_sync(problem, steps=600, tol=1e-9)
     assert not run.converged and not run.final.consistent
+    assert run.final.delta_t is not None
     assert np.linalg.norm(run.final.delta_t.sum(axis=0)) > 1e-3
 
 
@@ -68,7 +82,7 @@ def test_noise_free_translation_mode_recovers_the_truth() -> None:
     sc = random_geometric(15, seed=5, noise_t=0.0, noise_r_deg=0.0)
     problem = build_problem(sc, "translation", "pairwise")
     run = run_sync(problem, steps=5000, tol=1e-12)
-    err = error_to_truth(problem, run.t, run.x, sc.measurements)
+    err = truth_error(problem, run.t, run.x, sc.measurements)
     assert err["translation_m"]["max"] < 1e-9 and err["rotation_deg"]["max"] < 1e-9
 
 
@@ -84,7 +98,7 @@ def test_2d_noise_free_equilibrium_is_the_truth_up_to_a_rigid_transform(seed: in
     problem = build_problem(sc, "pose", "pairwise")
     run = run_sync(problem, steps=5000, tol=1e-12)
     assert run.converged
-    err = error_to_truth(problem, run.t, run.x, sc.measurements)
+    err = truth_error(problem, run.t, run.x, sc.measurements)
     assert err["rotation_deg"]["max"] < 1e-8
     assert err["translation_m"]["max"] < 1e-9
     assert err["relative_rotation_deg"]["max"] < 1e-8
@@ -96,6 +110,7 @@ def test_2d_cycle_that_wraps_spreads_2pi_over_its_edges() -> None:
     sc = paper_ring(5, seed=0, noise_t=0.0, noise_r_deg=0.0, dimension=2)
     R = so2.exp(2.0 * np.pi * np.arange(5) / 5)
     g = sc.measurements
+    assert sc.truth_t is not None
     t = np.einsum("kba,kb->ka", R[g.i], sc.truth_t[g.j] - sc.truth_t[g.i])
     graph = dataclasses.replace(g, t=t, R=np.swapaxes(R[g.i], 1, 2) @ R[g.j])
     sc = dataclasses.replace(sc, measurements=graph, truth_R=R)
@@ -104,7 +119,7 @@ def test_2d_cycle_that_wraps_spreads_2pi_over_its_edges() -> None:
     run = run_sync(problem, steps=5000, tol=1e-12)
     assert run.converged
     assert np.ptp(run.x) < 1e-9
-    err = error_to_truth(problem, run.t, run.x, sc.measurements)
+    err = truth_error(problem, run.t, run.x, sc.measurements)
     assert err["relative_rotation_deg"]["rms"] == pytest.approx(72.0, abs=1e-7)
     assert err["relative_rotation_deg"]["max"] == pytest.approx(72.0, abs=1e-7)
 
@@ -114,10 +129,10 @@ def test_error_to_truth_is_frame_free() -> None:
     sc = paper_ring(5, seed=6)
     problem = build_problem(sc, "pose", "pairwise")
     run = run_sync(problem, steps=2000, tol=1e-10)
-    base = error_to_truth(problem, run.t, run.x, sc.measurements)
+    base = truth_error(problem, run.t, run.x, sc.measurements)
     rng = np.random.default_rng(0)
     G, c = so3.random_rotations(rng), rng.normal(size=3)
-    moved = error_to_truth(problem, run.t @ G.T + c, so3.log(G @ so3.exp(run.x)), sc.measurements)
+    moved = truth_error(problem, run.t @ G.T + c, so3.log(G @ so3.exp(run.x)), sc.measurements)
     for key in ("rotation_deg", "translation_m", "relative_rotation_deg", "relative_translation_m"):
         assert moved[key]["rms"] == pytest.approx(base[key]["rms"], abs=1e-9)
     assert base["measurement_relative_rotation_deg"]["rms"] < 10.0

@@ -5,19 +5,21 @@ from __future__ import annotations
 import ipaddress
 import json
 import stat
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 import zenoh
 from cryptography import x509
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from swarmpose.runtime import zconfig
 from swarmpose.errors import SwarmposeError
+from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import Security, load_roles
 from tests.runtime_helpers import REPO
 
 
-def _cert(path) -> x509.Certificate:
+def _cert(path: Path) -> x509.Certificate:
     return x509.load_pem_x509_certificate(path.read_bytes())
 
 
@@ -59,7 +61,7 @@ def test_bad_certificate_requests_are_one_line(run_cli, tmp_path, args, message)
 
 
 @pytest.fixture
-def scenario_args(scenario_file) -> list[str]:
+def scenario_args(scenario_file: Callable[..., Path]) -> list[str]:
     return ["--scenario", str(scenario_file("paper-ring", agents=5, seed=1)), "--id", "0",
             "--connect", "tls/127.0.0.1:1"]
 
@@ -100,7 +102,8 @@ def test_acl_that_would_deny_everything_is_refused(tmp_path):
                               security=Security(users_file=str(users), roles=load_roles(str(roles))))
     roles.write_text(json.dumps({"format": "swarmpose-acl/1", "namespace": "lab", "routers": ["router-b"]}))
     with pytest.raises(SwarmposeError, match="access control by certificate common name needs mutual TLS"):
-        zconfig.router_config(["tls/127.0.0.1:1"], security=Security(users_file=str(users), roles=load_roles(str(roles))))
+        zconfig.router_config(["tls/127.0.0.1:1"],
+                              security=Security(users_file=str(users), roles=load_roles(str(roles))))
     roles.write_text(json.dumps({"format": "swarmpose-acl/1", "agents": {"agent-0": "zero"}}))
     with pytest.raises(SwarmposeError, match="roles.json: agents: expected an object mapping user names to agent ids"):
         load_roles(str(roles))

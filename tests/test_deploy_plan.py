@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import re
 import stat
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -19,23 +20,23 @@ import zenoh
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import save_scenario
 from swarmpose.runtime.security import Roles, team_policy
-from tests.runtime_helpers import REPO
-from swarmpose.tools.scenarios import generators
 from swarmpose.tools.deployment.inventory import load_inventory
+from swarmpose.tools.scenarios import generators
+from tests.runtime_helpers import REPO
 
 DEPLOY = REPO / "deploy"
 EXAMPLE = DEPLOY / "inventory.example.toml"
 
 
 @pytest.fixture
-def team(tmp_path) -> Path:
+def team(tmp_path: Path) -> Path:
     path = tmp_path / "team.json"
     save_scenario(generators.random_geometric(12, seed=3), path)
     return path
 
 
 @pytest.fixture
-def plan(run_cli, team, tmp_path) -> Path:
+def plan(run_cli: Callable[..., tuple[int, str, str]], team: Path, tmp_path: Path) -> Path:
     out = tmp_path / "plan"
     code, stdout, err = run_cli("deploy", "plan", EXAMPLE, "--scenario", team, "--out", out)
     assert code == 0, err
@@ -150,7 +151,8 @@ HOSTS = '[[hosts]]\nname = "a"\naddress = "10.0.0.1"\nagents = [0, 1, 2, 3, 4, 5
 
 @pytest.mark.parametrize("text, message", [
     ("hosts = 3", "inv.toml: hosts: expected at least one [[hosts]] table"),
-    ('[[hosts]]\nname = "a"\naddress = "10.0.0.1"\nagents = [0, 1, 2, 3, 4, 5]\n', "inv.toml: hosts: agents [6, 7, 8, 9, 10, 11] of the scenario are on no host"),
+    ('[[hosts]]\nname = "a"\naddress = "10.0.0.1"\nagents = [0, 1, 2, 3, 4, 5]\n',
+     "inv.toml: hosts: agents [6, 7, 8, 9, 10, 11] of the scenario are on no host"),
     (HOSTS.replace("[6, 7", "[5, 6, 7"), "inv.toml: hosts[1].agents: agent 5 is also on host 'a'"),
     (HOSTS.replace("11]", "11, 12]"), "inv.toml: hosts[1].agents: agent 12 is not in the scenario (ids 0..11)"),
     (HOSTS + 'links = ["c"]\n', "inv.toml: hosts[1].links: 'c' is not another host of the inventory"),

@@ -8,20 +8,20 @@ import re
 import numpy as np
 import pytest
 
-from swarmpose.problem.agent_file import FORMAT, classify_configs, load_agent_file
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.local import local_problem
+from swarmpose.problem.agent_file import FORMAT, classify_configs, load_agent_file
+from swarmpose.problem.local import LocalProblem, local_problem
 from swarmpose.problem.scenario import load_scenario, save_scenario
-from tests.runtime_helpers import unique_namespace, wait_until_gone
-from swarmpose.tools.scenarios import generators
-from swarmpose.tools.observe.watch import observe
-from swarmpose.tools.observe.observer import ObserveOptions
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.observer import ObserveOptions
+from swarmpose.tools.observe.watch import observe
+from swarmpose.tools.scenarios import generators
+from tests.runtime_helpers import unique_namespace, wait_until_gone
 
 FIELDS = ("agent", "dimension", "neighbours", "to", "t", "R", "initial_t", "initial_x", "known_R", "name")
 
 
-def _same(a, b) -> bool:
+def _same(a: LocalProblem | None, b: LocalProblem) -> bool:
     for name in FIELDS:
         x, y = getattr(a, name), getattr(b, name)
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
@@ -61,8 +61,11 @@ def test_known_rotation_only_when_the_scenario_has_truth(tmp_path):
 
     split_scenario(load_scenario(tmp_path / "ring.json"), tmp_path / "with")
     split_scenario(load_scenario(tmp_path / "no-truth.json"), tmp_path / "without")
-    assert np.array_equal(load_agent_file(tmp_path / "with" / "agent-2.json").consensus.known_R, scenario.truth_R[2])
-    assert load_agent_file(tmp_path / "without" / "agent-2.json").consensus.known_R is None
+    with_truth = load_agent_file(tmp_path / "with" / "agent-2.json").consensus
+    without_truth = load_agent_file(tmp_path / "without" / "agent-2.json").consensus
+    assert with_truth is not None and without_truth is not None and scenario.truth_R is not None
+    assert with_truth.known_R is not None and np.array_equal(with_truth.known_R, scenario.truth_R[2])
+    assert without_truth.known_R is None
 
 
 def _agent_file(tmp_path, **changes):

@@ -6,12 +6,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from swarmpose.geometry import so2, so3
 from swarmpose.errors import InputError
+from swarmpose.geometry import so2, so3
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 
@@ -74,6 +75,7 @@ def test_round_trip_read_write_read_is_exact(g2o_file, tmp_path, lines):
 def test_three_d_reading_values(g2o_file):
     g = read_g2o(g2o_file(THREE_D))
     assert (g.dimension, g.n, g.m) == (3, 3, 4)
+    assert g.ids is not None and g.information is not None
     assert g.ids.tolist() == [10, 20, 30]
     assert g.i.tolist() == [0, 1, 1, 2] and g.j.tolist() == [1, 2, 2, 0]
     assert g.fixed == (0,)
@@ -98,6 +100,7 @@ def test_two_d_reading_values(g2o_file):
     # τ = 2/tr(I_tt⁻¹), κ = I_θθ
     assert g.tau[0] == pytest.approx(2 / np.trace(np.linalg.inv([[10, 0.5], [0.5, 20]])), rel=1e-14)
     assert g.kappa[0] == 30.0 and g.kappa[1] == 44.721 and g.tau[1] == pytest.approx(44.721, rel=1e-14)
+    assert g.initial_t is not None and g.initial_R is not None
     assert np.allclose(g.initial_t[1], [1.5, -0.25]) and np.allclose(so2.log(g.initial_R[2]), -3.5 + 2 * math.pi)
 
 
@@ -110,6 +113,8 @@ def test_writing_a_generated_graph_round_trips(tmp_path):
     out = tmp_path / "gen.g2o"
     write_g2o(out, g)
     back = read_g2o(out)
+    assert back.initial_t is not None and back.initial_R is not None and back.information is not None
+    assert g.initial_t is not None and g.initial_R is not None
     assert np.array_equal(back.t, g.t) and np.array_equal(back.initial_t, g.initial_t)
     assert np.abs(back.R - g.R).max() < 1e-15 and np.abs(back.initial_R - g.initial_R).max() < 1e-15
     assert np.array_equal(back.information, np.broadcast_to(np.eye(6), (m, 6, 6)))  # no information: identity
@@ -125,6 +130,7 @@ def test_writing_other_vertex_poses_uses_them(g2o_file, tmp_path):
     out = tmp_path / "moved.g2o"
     write_g2o(out, g, t=t, R=R)
     back = read_g2o(out)
+    assert back.initial_t is not None and back.initial_R is not None
     assert np.array_equal(back.initial_t, t) and np.abs(back.initial_R - R).max() < 1e-15
     assert np.array_equal(back.R, g.R)  # edges untouched
 
@@ -141,6 +147,7 @@ def test_comments_blank_lines_and_whitespace_are_ignored(g2o_file):
 
 def test_edges_without_vertices_use_the_edge_ids(g2o_file):
     g = read_g2o(g2o_file([f"EDGE_SE3:QUAT 3 8 1 0 0 0 0 0 1 {EYE21}", f"EDGE_SE3:QUAT 8 5 1 0 0 0 0 0 1 {EYE21}"]))
+    assert g.ids is not None
     assert g.n == 3 and g.ids.tolist() == [3, 5, 8]
     assert g.i.tolist() == [0, 2] and g.j.tolist() == [2, 1]
     assert g.initial_t is None and g.initial_R is None
@@ -169,7 +176,8 @@ MALFORMED = {
                          "EDGE_SE3:QUAT field 3 (x) is not finite: '-inf'"),
     "unknown tag": (HEAD + ["VERTEX_XY 2 0 0"], 5,
                     "unknown tag 'VERTEX_XY' (supported: VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2, FIX)"),
-    "undeclared vertex": (HEAD + [E01, E01.replace("0 1 1", "1 2 1", 1)], 6, "EDGE_SE3:QUAT refers to undeclared vertex 2"),
+    "undeclared vertex": (HEAD + [E01, E01.replace("0 1 1", "1 2 1", 1)], 6,
+                          "EDGE_SE3:QUAT refers to undeclared vertex 2"),
     "not positive definite": (HEAD + [E01[: -len(EYE21)] + EYE21[:-1] + "-1"], 5,
                               "EDGE_SE3:QUAT information matrix is not positive definite (smallest eigenvalue -1)"),
     "semidefinite 2-D": (["EDGE_SE2 0 1 1 0 0 1 0 0 1 0 0"], 1,
@@ -277,6 +285,7 @@ def test_every_dataset_reads_with_its_n_and_m(datasets_dir, name):
     g = read_g2o(datasets_dir / name)
     assert (g.dimension, g.n, g.m) == (d, n, m)
     assert g.ids is None  # contiguous ids 0..n-1
+    assert g.initial_t is not None and g.initial_R is not None
     assert g.initial_t.shape == (n, d) and g.initial_R.shape == (n, d, d)
     assert np.all(g.kappa > 0) and np.all(g.tau > 0)
     g.check_connected()
@@ -301,8 +310,9 @@ def _quaternion_matrix(qx, qy, qz, qw):
     ])
 
 
-def independent_vertex_cost(path) -> float:
-    """SE-Sync cost at the VERTEX guess by a plain per-edge loop, sharing no code with swarmpose.tools.formats.g2o.
+def independent_vertex_cost(path: Path) -> float:
+    """SE-Sync cost at the VERTEX guess by a plain per-edge loop, sharing no code with
+    swarmpose.tools.formats.g2o.
 
     f = Σ κ‖R_j − R_i R_ij‖²_F + τ‖t_j − t_i − R_i t_ij‖², τ = 3/tr(I_tt⁻¹), κ = 3/(2 tr(I_RR⁻¹)).
     """
@@ -335,6 +345,7 @@ def independent_vertex_cost(path) -> float:
 
 
 def reader_vertex_cost(g: PoseGraph) -> float:
+    assert g.initial_t is not None and g.initial_R is not None
     Ri, Rj = g.initial_R[g.i], g.initial_R[g.j]
     ti, tj = g.initial_t[g.i], g.initial_t[g.j]
     rot = np.sum((Rj - Ri @ g.R) ** 2, axis=(1, 2))

@@ -9,18 +9,18 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.geometry import so3
-from swarmpose.gauss_newton.block.chordal import DistributedChordal
 from swarmpose.errors import SwarmposeError
-from swarmpose.gauss_newton.block.step import BlockGaussNewton
 from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
+from swarmpose.gauss_newton.block.chordal import DistributedChordal
+from swarmpose.gauss_newton.block.step import BlockGaussNewton
 from swarmpose.gauss_newton.messages import PoseState
-from swarmpose.problem.graph import PoseGraph
-from swarmpose.problem.local_graph import LocalGraph, build_local_graph
+from swarmpose.geometry import so3
+from swarmpose.geometry.rotation import retract
 from swarmpose.pgo.chordal import chordal_rotations, positions
 from swarmpose.pgo.cost import sesync_cost
-from swarmpose.geometry.rotation import retract
 from swarmpose.pgo.noise import chain
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.local_graph import LocalGraph, build_local_graph
 from tests.test_pgo_cost import random_graph
 
 
@@ -71,7 +71,8 @@ def test_a_disconnected_team_is_refused() -> None:
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), n=st.integers(4, 12), agents=st.integers(2, 3), loops=st.integers(0, 10),
        spread=st.floats(0.0, 3.0), stale=st.floats(0.0, 2.0), scale=st.floats(0.05, 1.95))
-def test_the_block_update_never_increases_the_local_objective(seed, n, agents, loops, spread, stale, scale) -> None:
+def test_the_block_update_never_increases_the_local_objective(seed: int, n: int, agents: int, loops: int,
+                                                              spread: float, stale: float, scale: float) -> None:
     """At any estimate and any (stale) foreign values, f_A after the step ≤ f_A before; and since only
     the agent's poses moved, the global f changed by exactly as much."""
     rng = np.random.default_rng(seed)
@@ -203,7 +204,9 @@ def test_a_singular_block_system_falls_back_to_a_damped_descent_direction() -> N
     H = sp.random(6 * local.k, 6 * local.k, density=0.2, random_state=7, format="csr")
     H = sp.csr_matrix(H @ H.T + sp.eye(6 * local.k))
     g = np.random.default_rng(8).normal(size=6 * local.k)
-    assert np.allclose(block._solve(H, g), np.linalg.solve(H.toarray(), g), rtol=1e-9, atol=1e-12)
+    exact = block._solve(H, g)
+    assert exact is not None
+    assert np.allclose(exact, np.linalg.solve(H.toarray(), g), rtol=1e-9, atol=1e-12)
     singular = H.copy()
     singular.data[:] = 0.0
     singular.setdiag(np.r_[np.zeros(6), np.ones(6 * local.k - 6)])

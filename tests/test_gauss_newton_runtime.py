@@ -3,17 +3,19 @@ of the centralized RS+PS solver, which the observer computes from the gathered m
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from swarmpose.problem.scenario import save_scenario
-from tests.runtime_helpers import spawn_team
 from swarmpose.tools.scenarios import generators
+from tests.runtime_helpers import spawn_team
 
 pytestmark = pytest.mark.processes
 
 
-def _spawn_gn(path, tmp_path, timeout: float = 90.0) -> dict:
+def _spawn_gn(path: Path, tmp_path: Path, timeout: float = 90.0) -> dict:
     proc, report = spawn_team(path, tmp_path, "--estimator", "gauss-newton", timeout=timeout, gone_within=8.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return report

@@ -4,26 +4,30 @@ behave as docs/distributed.md says, and one-pose-per-agent teams get the central
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from swarmpose.consensus.problem import build_problem
 from swarmpose.gauss_newton.block.agent import BlockOptions
-from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.noise import chain
 from swarmpose.pgo.pipeline import solve
-from tests.test_pgo_cost import random_graph
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.formats.g2o import read_g2o
 from swarmpose.tools.scenarios.generators import grid, paper_ring, random_geometric
+from swarmpose.tools.simulation.consensus import run_sync
+from swarmpose.tools.simulation.events import AsyncOptions
+from swarmpose.tools.simulation.gauss_newton import Team, simulate, team_from_graph
 from swarmpose.tools.simulation.reports import gauss_newton_report
-from swarmpose.consensus.problem import build_problem
-from swarmpose.tools.simulation.consensus import AsyncOptions, error_to_truth, run_sync
-from swarmpose.tools.simulation.gauss_newton import team_from_graph, simulate
+from tests.test_consensus_simulator import truth_error
+from tests.test_pgo_cost import random_graph
 
 GAP = 1e-6
 
 
-def trajectory_team(seed: int = 11, n: int = 80, agents: int = 4):
+def trajectory_team(seed: int = 11, n: int = 80, agents: int = 4) -> tuple[Team, float]:
     """A random trajectory graph of n poses split into ``agents`` contiguous blocks, from its
     odometry guess, and its RS+PS optimal cost (also used by ``tests/test_two_level.py``)."""
     graph, _, _ = random_graph(np.random.default_rng(seed), n=n, loops=50, rot_std=0.05, trans_std=0.1)
@@ -85,8 +89,9 @@ def test_a_planar_team_reaches_the_centralized_cost() -> None:
 
 
 @pytest.mark.datasets
-def test_four_agents_on_the_first_300_poses_of_sphere2500(datasets_dir) -> None:
+def test_four_agents_on_the_first_300_poses_of_sphere2500(datasets_dir: Path) -> None:
     g = read_g2o(datasets_dir / "sphere2500.g2o")
+    assert g.initial_t is not None and g.initial_R is not None
     n = 300
     keep = (g.i < n) & (g.j < n)
     graph = PoseGraph(dimension=3, n=n, i=g.i[keep], j=g.j[keep], t=g.t[keep], R=g.R[keep], kappa=g.kappa[keep],
@@ -101,7 +106,7 @@ TEAMS = [random_geometric(12, seed=4, noise_t=0.05, noise_r_deg=2.0), paper_ring
 
 
 @pytest.mark.parametrize("scenario", TEAMS, ids=["random-geometric-12", "paper-ring-5"])
-def test_one_pose_per_agent_teams_get_the_centralized_accuracy(scenario) -> None:
+def test_one_pose_per_agent_teams_get_the_centralized_accuracy(scenario: Scenario) -> None:
     """Uniformly random orientations: the team's errors to the truth are the maximum-likelihood
     solution's (RS+PS on the same measurements)."""
     report = gauss_newton_report(scenario)
@@ -118,7 +123,7 @@ def test_the_random_geometric_team_is_free_of_the_consensus_bias() -> None:
     scenario = random_geometric(12, seed=4, noise_t=0.05, noise_r_deg=2.0)
     problem = build_problem(scenario)
     consensus = run_sync(problem, steps=10000, tol=1e-9)
-    biased = error_to_truth(problem, consensus.t, consensus.x, scenario.measurements)["relative_rotation_deg"]["rms"]
+    biased = truth_error(problem, consensus.t, consensus.x, scenario.measurements)["relative_rotation_deg"]["rms"]
     mine = gauss_newton_report(scenario)["error_to_truth"]
     assert mine["relative_rotation_deg"]["rms"] < mine["measurement_relative_rotation_deg"]["rms"] < 5.0
     assert biased > 50.0

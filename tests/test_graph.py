@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from swarmpose.problem import graph as G
 from swarmpose.errors import DisconnectedGraphError
+from swarmpose.problem import graph as G
 from swarmpose.problem.graph import PoseGraph
 
 # Directed measurements with repeats: 0→1 twice and 1→0 once (three measurements of one pair).
-I = np.array([0, 0, 1, 1, 2, 3, 0, 2])
-J = np.array([1, 1, 0, 2, 3, 4, 4, 0])
+FROM = np.array([0, 0, 1, 1, 2, 3, 0, 2])
+TO = np.array([1, 1, 0, 2, 3, 4, 4, 0])
 N = 5
 
 
@@ -22,7 +22,7 @@ def dense_laplacian(n, i, j, w=None):
     """Hand computation: every measurement k adds w_k to both degrees and −w_k off-diagonal."""
     w = np.ones(len(i)) if w is None else w
     L = np.zeros((n, n))
-    for a, b, wk in zip(i, j, w):
+    for a, b, wk in zip(i, j, w, strict=True):
         L[a, a] += wk
         L[b, b] += wk
         L[a, b] -= wk
@@ -30,7 +30,7 @@ def dense_laplacian(n, i, j, w=None):
     return L
 
 
-def make_graph(n=N, i=I, j=J):
+def make_graph(n=N, i=FROM, j=TO):
     m = len(i)
     return PoseGraph(dimension=3, n=n, i=np.asarray(i), j=np.asarray(j), t=np.zeros((m, 3)),
                      R=np.broadcast_to(np.eye(3), (m, 3, 3)).copy(), kappa=np.ones(m), tau=np.ones(m))
@@ -39,37 +39,37 @@ def make_graph(n=N, i=I, j=J):
 def test_laplacian_counts_every_measurement():
     L = make_graph().laplacian()
     assert sp.issparse(L)
-    assert np.array_equal(L.toarray(), dense_laplacian(N, I, J))
+    assert np.array_equal(L.toarray(), dense_laplacian(N, FROM, TO))
     assert L.toarray()[0, 1] == -3.0  # three measurements of the pair {0, 1}
     assert L.toarray()[0, 0] == 5.0  # 0→1, 0→1, 1→0, 0→4, 2→0
     assert np.allclose(L.toarray().sum(axis=1), 0)
 
 
 def test_weighted_laplacian_counts_every_measurement():
-    w = np.linspace(0.5, 4.0, len(I))
-    L = G.laplacian(N, I, J, w)
-    assert np.allclose(L.toarray(), dense_laplacian(N, I, J, w), atol=1e-15)
+    w = np.linspace(0.5, 4.0, len(FROM))
+    L = G.laplacian(N, FROM, TO, w)
+    assert np.allclose(L.toarray(), dense_laplacian(N, FROM, TO, w), atol=1e-15)
     assert np.allclose(L.toarray(), L.toarray().T)
 
 
 def test_incidence_matrix_rows_and_reduced_gram_is_reduced_laplacian():
     g = make_graph()
     full = g.incidence(anchor=None)
-    assert full.shape == (len(I), N)
+    assert full.shape == (len(FROM), N)
     dense = full.toarray()
-    for k, (a, b) in enumerate(zip(I, J)):
+    for k, (a, b) in enumerate(zip(FROM, TO, strict=True)):
         expected = np.zeros(N)
         expected[a], expected[b] = -1.0, 1.0
         assert np.array_equal(dense[k], expected)
-    assert np.array_equal((full.T @ full).toarray(), dense_laplacian(N, I, J))
+    assert np.array_equal((full.T @ full).toarray(), dense_laplacian(N, FROM, TO))
     for anchor in (0, 3):
         A = g.incidence(anchor=anchor)
-        assert sp.issparse(A) and A.shape == (len(I), N - 1)
+        assert sp.issparse(A) and A.shape == (len(FROM), N - 1)
         keep = [v for v in range(N) if v != anchor]
-        reduced = dense_laplacian(N, I, J)[np.ix_(keep, keep)]
+        reduced = dense_laplacian(N, FROM, TO)[np.ix_(keep, keep)]
         assert np.array_equal((A.T @ A).toarray(), reduced)
-        w = np.arange(1.0, len(I) + 1.0)
-        reduced_w = dense_laplacian(N, I, J, w)[np.ix_(keep, keep)]
+        w = np.arange(1.0, len(FROM) + 1.0)
+        reduced_w = dense_laplacian(N, FROM, TO, w)[np.ix_(keep, keep)]
         assert np.allclose((A.T @ sp.diags(w) @ A).toarray(), reduced_w)
     # the reduced Laplacian of a connected graph is positive definite
     assert np.linalg.eigvalsh((g.incidence().T @ g.incidence()).toarray()).min() > 0
@@ -81,7 +81,7 @@ def test_neighbours_are_distinct_sorted_and_undirected():
 
 
 def test_adjacency_adds_repeated_weights():
-    A = G.adjacency(N, I, J).toarray()
+    A = G.adjacency(N, FROM, TO).toarray()
     assert A[0, 1] == A[1, 0] == 3.0
     assert np.array_equal(A, A.T)
 

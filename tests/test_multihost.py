@@ -32,15 +32,16 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from swarmpose.problem.scenario import save_scenario
-from tests.runtime_helpers import REPO, read_report, unique_namespace
-from swarmpose.tools.scenarios import generators
 from swarmpose.tools.cli import main as cli_main
 from swarmpose.tools.deployment.runner import PlanGroup, load_plan, observer_command
+from swarmpose.tools.scenarios import generators
+from tests.runtime_helpers import REPO, read_report, unique_namespace
 
 pytestmark = pytest.mark.processes
 
@@ -148,7 +149,7 @@ def lab():
 class Stream:
     """The JSON lines of the streaming observer, read on a thread."""
 
-    def __init__(self, popen: subprocess.Popen) -> None:
+    def __init__(self, popen: subprocess.Popen[str]) -> None:
         self.popen = popen
         self.lines: list[dict] = []
         self.other: list[str] = []  # anything else it printed (errors), for the failure message
@@ -156,13 +157,14 @@ class Stream:
         self._thread.start()
 
     def _read(self) -> None:
+        assert self.popen.stdout is not None  # the observer is started with stdout=PIPE
         for line in self.popen.stdout:
             if line.startswith("{"):
                 self.lines.append(json.loads(line))
             else:
                 self.other.append(line.rstrip())
 
-    def wait(self, predicate, timeout: float, what: str) -> dict:
+    def wait(self, predicate: Callable[[dict], bool], timeout: float, what: str) -> dict:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.lines and predicate(self.lines[-1]):
@@ -176,7 +178,8 @@ class Stream:
 
 
 def _inventory(lab: Lab, namespace: str) -> str:
-    hosts = "".join(f'[[hosts]]\nname = "{h}"\naddress = "{lab.address[h]}"\nagents = {list(range(4 * k, 4 * k + 4))}\n\n'
+    hosts = "".join(f'[[hosts]]\nname = "{h}"\naddress = "{lab.address[h]}"\n'
+                    f'agents = {list(range(4 * k, 4 * k + 4))}\n\n'
                     for k, h in enumerate(HOSTS))
     return (f'namespace = "{namespace}"\nswarmpose = "swarmpose"\n\n'
             "[security]\ntls = true\nmtls = true\nauth = true\nacl = true\n\n"
@@ -200,7 +203,8 @@ def test_team_on_three_hosts_rides_out_a_link_down(lab, tmp_path):
     stream = None
     with PlanGroup(str(tmp_path / "logs")) as group:
         try:
-            routers = [group.start_planned(f"router-{h}", hosts[h]["router"], out / h, lab.exec_prefix(h)) for h in HOSTS]
+            routers = [group.start_planned(f"router-{h}", hosts[h]["router"], out / h, lab.exec_prefix(h))
+                       for h in HOSTS]
             for router in routers:
                 group.wait_for_line(router, "listening on", 15)
             for h in HOSTS:
@@ -239,7 +243,7 @@ def test_team_on_three_hosts_rides_out_a_link_down(lab, tmp_path):
             verdict = group.start_planned("observer", observer_command(plan, str(report_path), 30.0, TOL), observer_dir,
                                           lab.exec_prefix("obs"))
             try:
-                code = verdict.popen.wait(timeout=45)
+                code: int | None = verdict.popen.wait(timeout=45)
             except subprocess.TimeoutExpired:
                 # Seen under heavy load: the observer wrote its report but its Zenoh session hung at
                 # interpreter exit (an open question in docs/deployment.md). Judge by the report.

@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from swarmpose.consensus import messages
-
-from swarmpose.runtime import wire
 from swarmpose.runtime.agent import FRESH_INTERVALS, delay_damping
+from tests.runtime_helpers import accepted
 
 
 def _held(*ages_s: float) -> dict[int, messages.State]:
     now = time.time()
-    return {j: messages.decode_state(messages.encode_state(j, 1, 5, np.zeros(3), np.zeros(3), now - age), j)
+    return {j: accepted(messages.decode_state(messages.encode_state(j, 1, 5, np.zeros(3), np.zeros(3), now - age),
+                                              j))
             for j, age in enumerate(ages_s)}
 
 

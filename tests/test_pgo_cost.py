@@ -5,12 +5,14 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from swarmpose.geometry import so2, so3
-from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.cost import full_cost, sesync_cost
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.formats.g2o import read_g2o
 
 
@@ -27,6 +29,7 @@ def loop_cost(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> float:
 
 def loop_full_cost(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> float:
     """F = Σ eᵀ I e with g2o-like errors in the measurement frame, one edge at a time."""
+    assert graph.information is not None, "F needs the information matrices"
     total = 0.0
     for k in range(graph.m):
         i, j = int(graph.i[k]), int(graph.j[k])
@@ -91,8 +94,9 @@ def test_costs_match_per_edge_loops(d: int) -> None:
     ("name", "expected"),
     [("parking-garage.g2o", 16723.84), ("sphere2500.g2o", 2577260.05), ("torus3D.g2o", 3772248.04)],
 )
-def test_vertex_guess_costs_of_the_datasets(datasets_dir, name: str, expected: float) -> None:
+def test_vertex_guess_costs_of_the_datasets(datasets_dir: Path, name: str, expected: float) -> None:
     graph = read_g2o(datasets_dir / name)
+    assert graph.initial_t is not None and graph.initial_R is not None  # the datasets have VERTEX lines
     f = sesync_cost(graph, graph.initial_t, graph.initial_R).total
     assert f == pytest.approx(expected, abs=0.01)
     if name == "parking-garage.g2o":

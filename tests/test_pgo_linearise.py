@@ -7,15 +7,17 @@ import numpy as np
 import pytest
 
 from swarmpose.geometry import so2, so3
+from swarmpose.geometry.rotation import retract, s_vector, skew_jacobian
 from swarmpose.pgo.cost import FULL, ISOTROPIC, full_residuals, objective
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT, BlockSystem, linearise
-from swarmpose.geometry.rotation import retract, skew_jacobian, s_vector
+from swarmpose.problem.graph import PoseGraph
 from tests.test_pgo_cost import random_graph
 
 H_STEP = 1e-6
 
 
-def _perturbed(graph, t, R, v, c, h):
+def _perturbed(graph: PoseGraph, t: np.ndarray, R: np.ndarray, v: int, c: int,
+               h: float) -> tuple[np.ndarray, np.ndarray]:
     d = graph.dimension
     x = np.zeros((graph.n, d + d * (d - 1) // 2))
     x[v, c] = h
@@ -29,9 +31,10 @@ def test_skew_jacobian_matches_finite_differences(d: int) -> None:
     r = d * (d - 1) // 2
     basis = np.eye(r)
     hat = so3.hat if d == 3 else (lambda w: so2.hat(w[0]))
-    numeric = np.column_stack(
-        [(s_vector(hat(H_STEP * basis[c]) @ E) - s_vector(hat(-H_STEP * basis[c]) @ E)) / (2 * H_STEP) for c in range(r)]
-    )
+    numeric = np.column_stack([
+        (s_vector(hat(H_STEP * basis[c]) @ E) - s_vector(hat(-H_STEP * basis[c]) @ E)) / (2 * H_STEP)
+        for c in range(r)
+    ])
     assert np.allclose(skew_jacobian(E), numeric, atol=1e-8)
 
 

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from swarmpose.geometry import so2, so3
+from swarmpose.geometry.pose import relative
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.noise import add_isotropic_noise, chain, scale_noise
-from swarmpose.geometry.pose import relative
-from tests.test_pgo_cost import random_graph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+from tests.test_pgo_cost import random_graph
 
 
 @pytest.mark.parametrize("d", [2, 3])
@@ -30,12 +32,13 @@ def test_eta_scaling_scales_the_noise(d: int) -> None:
     assert np.allclose(noisy.t - t_bar, eta * (graph.t - t_bar), atol=1e-12)
     # The VERTEX guess is the measurements chained along the odometry.
     t0, R0 = chain(noisy)
+    assert noisy.initial_t is not None and noisy.initial_R is not None
     assert np.array_equal(t0, noisy.initial_t) and np.array_equal(R0, noisy.initial_R)
     steps = relative(t0[:-1], R0[:-1], t0[1:], R0[1:])
     assert np.allclose(steps[0], noisy.t[: graph.n - 1], atol=1e-9)
 
 
-def test_isotropic_noise_is_seeded_and_sets_ml_weights(tmp_path) -> None:
+def test_isotropic_noise_is_seeded_and_sets_ml_weights(tmp_path: Path) -> None:
     graph, t_ref, R_ref = random_graph(np.random.default_rng(2), n=200, loops=300, rot_std=0.0, trans_std=0.0)
     std_r, std_t = np.deg2rad(2.0), 0.05
     a = add_isotropic_noise(graph, np.random.default_rng(5), std_r, std_t, (t_ref, R_ref))
@@ -56,8 +59,9 @@ def test_isotropic_noise_is_seeded_and_sets_ml_weights(tmp_path) -> None:
 
 
 @pytest.mark.datasets
-def test_chain_reproduces_the_dataset_vertex_guess(datasets_dir) -> None:
+def test_chain_reproduces_the_dataset_vertex_guess(datasets_dir: Path) -> None:
     graph = read_g2o(datasets_dir / "parking-garage.g2o")
+    assert graph.initial_t is not None and graph.initial_R is not None
     t, R = chain(graph)
     assert np.abs(t - graph.initial_t).max() < 1e-2
     assert np.abs(R - graph.initial_R).max() < 1e-4

@@ -4,20 +4,23 @@ datasets against GTSAM and the README's best costs."""
 
 from __future__ import annotations
 
+from itertools import pairwise
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from swarmpose.geometry import so2, so3
 from swarmpose.errors import DisconnectedGraphError, SwarmposeError
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry import so2, so3
 from swarmpose.pgo.chordal import chordal_rotations, positions
 from swarmpose.pgo.cost import FULL, full_cost, sesync_cost
 from swarmpose.pgo.pipeline import anchor_of, solve
 from swarmpose.pgo.ps import pose_synchronisation
 from swarmpose.pgo.rs import rotation_synchronisation
-from tests.test_pgo_cost import random_graph
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.bench.solve import README_BEST, gtsam_problem, gtsam_solve
 from swarmpose.tools.formats.g2o import read_g2o
+from tests.test_pgo_cost import random_graph
 
 ACCURACY = 1e-6
 
@@ -89,7 +92,8 @@ def test_chordal_and_positions_solve_the_dense_least_squares(d: int) -> None:
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_rs_lowers_the_rotation_cost_and_ps_the_cost(d: int) -> None:
-    graph, t_true, R_true = random_graph(np.random.default_rng(40 + d), n=40, loops=60, d=d, rot_std=0.15, trans_std=0.2)
+    graph, t_true, R_true = random_graph(np.random.default_rng(40 + d), n=40, loops=60, d=d, rot_std=0.15,
+                                         trans_std=0.2)
     anchor = anchor_of(graph)
     R0 = chordal_rotations(graph, anchor.R, anchor.free)
     rs = rotation_synchronisation(graph, R0, anchor.free)
@@ -100,7 +104,7 @@ def test_rs_lowers_the_rotation_cost_and_ps_the_cost(d: int) -> None:
     t0 = positions(graph, rs.R, anchor.t, anchor.free)
     ps = pose_synchronisation(graph, t0, rs.R, anchor.free)
     assert ps.converged
-    assert all(b <= a for a, b in zip(ps.costs, ps.costs[1:]))
+    assert all(b <= a for a, b in pairwise(ps.costs))
     assert ps.costs[-1] == pytest.approx(sesync_cost(graph, ps.t, ps.R).total, rel=1e-12)
 
 
@@ -129,13 +133,15 @@ def test_full_information_reaches_a_stationary_point() -> None:
     assert solution.cost.total == pytest.approx(full_cost(graph, solution.t, solution.R).total, rel=1e-12)
     assert solution.cost.total < solution.initial_cost.total
     anchor = anchor_of(graph)
-    _, g = BlockSystem(graph.n, graph.i, graph.j, anchor.free, 6).assemble(linearise(graph, solution.t, solution.R, FULL))
+    system = BlockSystem(graph.n, graph.i, graph.j, anchor.free, 6)
+    _, g = system.assemble(linearise(graph, solution.t, solution.R, FULL))
     assert np.linalg.norm(g) < 1e-6
 
 
 def test_bad_graphs_and_options_are_errors() -> None:
     graph, _, _ = random_graph(np.random.default_rng(1), n=6, loops=0)
     keep = graph.j != 3  # cut the chain between poses 2 and 3
+    assert graph.information is not None  # random_graph gives every measurement one
     cut = PoseGraph(3, graph.n, graph.i[keep], graph.j[keep], graph.t[keep], graph.R[keep], graph.kappa[keep],
                     graph.tau[keep], graph.information[keep], graph.initial_t, graph.initial_R)
     with pytest.raises(DisconnectedGraphError, match="2 components"):
@@ -152,7 +158,7 @@ def test_bad_graphs_and_options_are_errors() -> None:
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", ["parking-garage.g2o", "sphere2500.g2o"])
-def test_rs_ps_beats_gtsam(datasets_dir, name: str) -> None:
+def test_rs_ps_beats_gtsam(datasets_dir: Path, name: str) -> None:
     """RS+PS ≤ GTSAM chordal + LM (precision 4κ / 2τ, i.e. ≈ f) and ≤ the README's best."""
     pytest.importorskip("gtsam")
     graph = read_g2o(datasets_dir / name)
@@ -166,7 +172,7 @@ def test_rs_ps_beats_gtsam(datasets_dir, name: str) -> None:
 
 
 @pytest.mark.datasets
-def test_intel_2d(datasets_dir) -> None:
+def test_intel_2d(datasets_dir: Path) -> None:
     graph = read_g2o(datasets_dir / "intel.g2o")
     solution = solve(graph)
     _check_rotations(solution.R)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from swarmpose.problem.graph import PoseGraph, incidence, laplacian
 from swarmpose.pgo.linalg import inverse_diagonal
 from swarmpose.pgo.structure import complete_graph_abar, structural_parameter
+from swarmpose.problem.graph import PoseGraph, incidence, laplacian
 from tests.test_pgo_cost import random_graph
 
 
@@ -54,5 +54,5 @@ def test_weighted_structure_matches_its_definition_46() -> None:
     assert structure.abar == pytest.approx(np.sqrt(diagonal.max()), rel=1e-11)
     assert structure.vertex == int(np.argmax(diagonal)) + 1
     equal = structural_parameter(graph)
-    L_inv = np.linalg.inv((A.T @ A))
+    L_inv = np.linalg.inv(A.T @ A)
     assert equal.abar == pytest.approx(np.sqrt(np.diag(L_inv).max()), rel=1e-11)

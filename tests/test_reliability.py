@@ -9,25 +9,33 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
+from typing import Any
 
 import pytest
 
 from swarmpose.runtime import zconfig
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.feed import TeamFeed
 from tests.runtime_helpers import (
-    REPO, distance_to_equilibrium_set, read_report, spawn_team, unique_namespace, wait_until_gone,
+    REPO,
+    distance_to_equilibrium_set,
+    read_report,
+    spawn_team,
+    unique_namespace,
+    wait_until_gone,
 )
 from tests.test_wire_fuzz import corpus
-from swarmpose.tools.observe.feed import TeamFeed
-from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes
 
 
-def _spawn(scenario, tmp_path, *extra: str, timeout: float = 60.0) -> tuple[subprocess.CompletedProcess, dict]:
+def _spawn(scenario: Path, tmp_path: Path, *extra: str,
+           timeout: float = 60.0) -> tuple[subprocess.CompletedProcess, dict]:
     return spawn_team(scenario, tmp_path, *extra, timeout=timeout, gone_within=8.0)
 
 
-def _schedule(tmp_path, events) -> str:
+def _schedule(tmp_path: Path, events: list[dict[str, Any]]) -> str:
     path = tmp_path / "faults.json"
     path.write_text(json.dumps(events))
     return str(path)
@@ -40,7 +48,7 @@ def test_half_of_all_messages_lost_still_converges(ring, tmp_path):
     injected = [c["injected_loss"] for c in report["faults"].values()]
     received = [c["received"] for c in report["faults"].values()]
     # about half of what reached each agent was dropped on purpose
-    assert all(0.3 < i / (i + r) < 0.7 for i, r in zip(injected, received))
+    assert all(0.3 < i / (i + r) < 0.7 for i, r in zip(injected, received, strict=True))
 
 
 def test_killed_and_restarted_agent_rejoins_and_the_team_reconverges(ring, tmp_path):
@@ -134,8 +142,9 @@ def test_garbage_publisher_is_rejected_and_counted_and_the_run_converges(ring, t
             thread = threading.Thread(target=blast, daemon=True)
             thread.start()
             try:
-                proc = subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(ring), "--connect", endpoint,
-                                       "--namespace", ns, "--json", str(report_path), "--timeout", "60"],
+                proc = subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(ring),
+                                       "--connect", endpoint, "--namespace", ns, "--json", str(report_path),
+                                       "--timeout", "60"],
                                       cwd=REPO, capture_output=True, text=True, timeout=120)
             finally:
                 stop.set()

@@ -11,23 +11,30 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
-from swarmpose.runtime import zconfig
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime import zconfig
+from swarmpose.tools.launch.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.feed import TeamFeed
+from swarmpose.tools.scenarios import generators
 from tests.runtime_helpers import (
-    REPO, distance_to_equilibrium_set, processes_matching, spawn_team, swarmpose, unique_namespace,
+    REPO,
+    distance_to_equilibrium_set,
+    processes_matching,
+    spawn_team,
+    swarmpose,
+    unique_namespace,
     wait_until_gone,
 )
-from swarmpose.tools.scenarios import generators
-from swarmpose.tools.observe.feed import TeamFeed
-from swarmpose.tools.launch.processes import ProcessGroup, free_port
 
 pytestmark = pytest.mark.processes
 
 
-def _spawn(scenario, tmp_path, *extra: str, timeout: float = 60.0):
+def _spawn(scenario: Path, tmp_path: Path, *extra: str,
+           timeout: float = 60.0) -> tuple[subprocess.CompletedProcess, dict]:
     return spawn_team(scenario, tmp_path, *extra, timeout=timeout, gone_within=5.0)
 
 
@@ -86,17 +93,21 @@ def test_observer_reports_a_killed_agent_within_one_second(ring, tmp_path):
     assert wait_until_gone(ns, 5.0) == []
 
 
-def _start_spawn(scenario, ns: str) -> subprocess.Popen:
+def _start_spawn(scenario: Path, ns: str) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(scenario), "--namespace", ns,
                              "--timeout", "120", "--tol", "1e-300"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
+def _agents_running(ns: str) -> int:
+    return len([p for p in processes_matching(ns) if "swarmpose.runtime.main" in p])
+
+
 def _wait_for_agents(ns: str, count: int, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
-    while len([p for p in processes_matching(ns) if "swarmpose.runtime.main" in p]) < count and time.monotonic() < deadline:
+    while _agents_running(ns) < count and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert len([p for p in processes_matching(ns) if "swarmpose.runtime.main" in p]) == count
+    assert _agents_running(ns) == count
 
 
 @pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM])
@@ -140,7 +151,8 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
     assert doc["rate_hz"] == "auto" and row["rate_hz"] == 100.0
     assert row["converged"] and row["distance"] < 1e-6 and row["leave_events"] == 0
     assert 80 <= row["bytes_per_state_message"] <= 100
-    assert row["sim_sync_iterations"] > 0 and row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
+    assert row["sim_sync_iterations"] > 0
+    assert row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
     assert row["cpu_s_per_agent"] > 0 and 10 < row["pss_mib_per_agent"] < 500
     assert not wait_until_gone("bench5", 5.0)
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial.distance import pdist, squareform
 
-from swarmpose.geometry import pose, so2, so3
 from swarmpose.errors import DisconnectedGraphError, InputError, SwarmposeError
+from swarmpose.geometry import pose, so2, so3
 from swarmpose.problem.graph import components
 from swarmpose.problem.scenario import FORMAT, Scenario, load_scenario, save_scenario, scenario_from_dict
 from swarmpose.tools.scenarios import generators
@@ -54,7 +54,7 @@ def test_paper_ring_has_the_papers_structure():
     assert s.agents() == [0, 1, 2, 3, 4]
     assert s.edges.tolist() == [[0, 1], [0, 4], [1, 2], [2, 3], [3, 4]]
     # every edge measured exactly once in each direction
-    directed = sorted(zip(g.i.tolist(), g.j.tolist()))
+    directed = sorted(zip(g.i.tolist(), g.j.tolist(), strict=True))
     expected = sorted([(a, b) for a, b in s.edges.tolist()] + [(b, a) for a, b in s.edges.tolist()])
     assert directed == expected and g.m == 10
     # truth: agents evenly on a circle in the plane z = 0, orientations in SO(3)
@@ -80,8 +80,9 @@ def test_paper_ring_rejects_fewer_than_three_agents():
         paper_ring(2)
 
 
-def measurement_residuals(s: Scenario):
+def measurement_residuals(s: Scenario) -> tuple[np.ndarray, np.ndarray]:
     g = s.measurements
+    assert s.truth_t is not None and s.truth_R is not None  # generated scenarios have their truth
     rel_t, rel_R = pose.relative(s.truth_t[g.i], s.truth_R[g.i], s.truth_t[g.j], s.truth_R[g.j])
     err_t = g.t - rel_t
     err_R = np.swapaxes(rel_R, -1, -2) @ g.R
@@ -89,7 +90,9 @@ def measurement_residuals(s: Scenario):
     return err_t, err_x
 
 
-@pytest.mark.parametrize("noise_t, noise_r_deg", [(generators.PAPER_NOISE_T, generators.PAPER_NOISE_R_DEG), (0.02, 1.5)])
+@pytest.mark.parametrize(
+    "noise_t, noise_r_deg", [(generators.PAPER_NOISE_T, generators.PAPER_NOISE_R_DEG), (0.02, 1.5)]
+)
 def test_ring_measurement_noise_is_consistent_with_the_parameters(noise_t, noise_r_deg):
     s = paper_ring(400, seed=3, noise_t=noise_t, noise_r_deg=noise_r_deg)
     err_t, err_x = measurement_residuals(s)
@@ -100,7 +103,7 @@ def test_ring_measurement_noise_is_consistent_with_the_parameters(noise_t, noise
     assert abs(err_t.mean()) < 5 * noise_t / math.sqrt(N)
     # each direction independently: the noise of i→j and j→i is uncorrelated
     g = s.measurements
-    index = {(a, b): k for k, (a, b) in enumerate(zip(g.i.tolist(), g.j.tolist()))}
+    index = {(a, b): k for k, (a, b) in enumerate(zip(g.i.tolist(), g.j.tolist(), strict=True))}
     fwd = [index[(a, b)] for a, b in s.edges.tolist()]
     bwd = [index[(b, a)] for a, b in s.edges.tolist()]
     corr = np.corrcoef(err_x[fwd].ravel(), err_x[bwd].ravel())[0, 1]
@@ -136,6 +139,7 @@ def test_random_geometric_regenerates_until_connected():
     close = [(a, b) for a in range(n) for b in range(a + 1, n) if np.linalg.norm(first[a] - first[b]) <= radius]
     assert len(components(n, np.array([a for a, _ in close]), np.array([b for _, b in close]))) > 1
     s = random_geometric(n, seed=seed, radius=radius, box=box)
+    assert s.truth_t is not None
     assert not np.array_equal(s.truth_t, first)
     assert len(components(s.n, s.edges[:, 0], s.edges[:, 1])) == 1
 
@@ -146,6 +150,7 @@ def test_grid_has_the_right_edges(width, height):
     assert s.n == width * height
     assert len(s.edges) == width * (height - 1) + height * (width - 1)
     assert s.measurements.m == 2 * len(s.edges)
+    assert s.truth_t is not None
     lengths = np.linalg.norm(s.truth_t[s.edges[:, 1]] - s.truth_t[s.edges[:, 0]], axis=1)
     assert np.allclose(lengths, 1.0)  # 4-neighbour: only unit-distance lattice pairs
     assert len({tuple(e) for e in s.edges.tolist()}) == len(s.edges)
@@ -178,6 +183,7 @@ def test_from_g2o_one_agent_per_vertex_with_exact_inverse_reverse_measurements(g
     assert s.edges.tolist() == [[0, 1], [0, 5], [1, 2], [2, 3], [3, 4], [4, 5]]
     original = 8
     assert g.m == original + 6  # every one-way measurement gets an inverse; 1↔2 already has both
+    assert s.derived is not None
     assert s.derived.tolist() == [False] * original + [True] * 6
     for k in np.flatnonzero(s.derived):
         matches = [o for o in range(original) if (g.i[o], g.j[o]) == (g.j[k], g.i[k])]
@@ -198,6 +204,7 @@ def test_from_g2o_one_agent_per_vertex_with_exact_inverse_reverse_measurements(g
 @pytest.mark.parametrize("agents", [1, 2, 4, 6])
 def test_from_g2o_with_agents_records_contiguous_owner_blocks(g2o_file, agents):
     s = from_g2o(g2o_file(ONE_WAY, name="oneway.g2o"), agents=agents)
+    assert s.owner is not None
     owner = s.owner.tolist()
     assert len(owner) == 6 and sorted(set(owner)) == list(range(agents))
     assert owner == sorted(owner)  # contiguous blocks in pose order
@@ -220,6 +227,7 @@ def test_from_g2o_errors(g2o_file):
 def test_from_g2o_on_a_dataset_round_trips(datasets_dir, tmp_path):
     s = from_g2o(datasets_dir / "intel.g2o", agents=4)
     assert (s.n, s.dimension, len(s.edges), s.measurements.m) == (1728, 2, 2512, 5024)
+    assert s.derived is not None
     assert int(s.derived.sum()) == 2512
     out = tmp_path / "intel.json"
     save_scenario(s, out)
@@ -284,7 +292,8 @@ INVALID = {
     "name": (lambda d: d.__setitem__("name", 3), "name", "expected a string"),
     "edge i >= j": (lambda d: d["edges"].__setitem__(0, [1, 0]), "edges[0]", "expected i < j, got [1, 0]"),
     "edge i == j": (lambda d: d["edges"].__setitem__(0, [2, 2]), "edges[0]", "expected i < j, got [2, 2]"),
-    "edge vertex out of range": (lambda d: d["edges"].__setitem__(1, [0, 9]), "edges[1][1]", "9 is out of range [0, 4]"),
+    "edge vertex out of range": (lambda d: d["edges"].__setitem__(1, [0, 9]), "edges[1][1]",
+                                 "9 is out of range [0, 4]"),
     "edge not a pair": (lambda d: d["edges"].__setitem__(2, [1, 2, 3]), "edges[2]", "expected [i, j]"),
     "edge twice": (lambda d: d["edges"].append([0, 1]), "edges", "lists a pair twice"),
     "edges not a list": (lambda d: d.__setitem__("edges", {"0": 1}), "edges", "expected a list, got dict"),
@@ -293,8 +302,10 @@ INVALID = {
     "missing direction": (lambda d: d["measurements"].pop(1),
                           "measurements", "edge [0, 4] has no measurement from 0 to 4"),
     "t wrong shape": (set_measurement(3, "t", [1.0, 2.0]), "measurements[3].t", "has shape (2,), expected (3,)"),
-    "R wrong shape": (set_measurement(3, "R", [[1.0, 0.0], [0.0, 1.0]]), "measurements[3].R", "has shape (2, 2), expected (3, 3)"),
-    "R ragged": (set_measurement(3, "R", [[1.0, 0.0, 0.0], [0.0, 1.0]]), "measurements[3].R", "expected numbers of shape (3, 3)"),
+    "R wrong shape": (set_measurement(3, "R", [[1.0, 0.0], [0.0, 1.0]]), "measurements[3].R",
+                      "has shape (2, 2), expected (3, 3)"),
+    "R ragged": (set_measurement(3, "R", [[1.0, 0.0, 0.0], [0.0, 1.0]]), "measurements[3].R",
+                 "expected numbers of shape (3, 3)"),
     "t NaN": (set_measurement(2, "t", [float("nan"), 0.0, 0.0]), "measurements[2].t", "has a NaN or infinite entry"),
     "t missing": (lambda d: d["measurements"][2].pop("t"), "measurements[2].t", "has shape (), expected (3,)"),
     "R not a rotation": (set_measurement(4, "R", [[1.0, 0, 0], [0, 1.0, 0], [0, 0, -1.0]]),
@@ -304,13 +315,16 @@ INVALID = {
     "kappa not positive": (set_measurement(0, "kappa", -1.0), "measurements[0].kappa", "must be positive"),
     "from not an integer": (set_measurement(0, "from", 0.5), "measurements[0].from", "expected an integer, got float"),
     "initial length": (lambda d: d["initial"].pop(), "initial", "has 4 entries, expected 5"),
-    "initial x shape": (lambda d: d["initial"][0].__setitem__("x", [0.0, 0.0]), "initial[0].x", "has shape (2,), expected (3,)"),
-    "initial t inf": (lambda d: d["initial"][1].__setitem__("t", [0.0, float("inf"), 0.0]), "initial[1].t", "has a NaN or infinite entry"),
+    "initial x shape": (lambda d: d["initial"][0].__setitem__("x", [0.0, 0.0]), "initial[0].x",
+                        "has shape (2,), expected (3,)"),
+    "initial t inf": (lambda d: d["initial"][1].__setitem__("t", [0.0, float("inf"), 0.0]), "initial[1].t",
+                      "has a NaN or infinite entry"),
     "truth R not a rotation": (lambda d: d["truth"][1].__setitem__("R", [[0.0, 1, 0], [1, 0, 0], [0, 0, 1]]),
                                "truth[1].R", "matrix is not a rotation (orthonormality/det error 2)"),
     "truth length": (lambda d: d["truth"].pop(), "truth", "has 4 entries, expected 5"),
     "owner length": (lambda d: d.__setitem__("owner", [0, 0, 1]), "owner", "has 3 entries, expected 5"),
-    "owner negative": (lambda d: d.__setitem__("owner", [0, 0, -1, 1, 1]), "owner[2]", "-1 is out of range (must be ≥ 0)"),
+    "owner negative": (lambda d: d.__setitem__("owner", [0, 0, -1, 1, 1]), "owner[2]",
+                       "-1 is out of range (must be ≥ 0)"),
     "noise not an object": (lambda d: d.__setitem__("noise", [1]), "noise", "expected an object"),
     "disconnected edges": (lambda d: (remove_edge(d, 2, 3), remove_edge(d, 3, 4)), "edges",
                            "measurement graph is disconnected: 2 components ({0, 1, 2, 4}; {3})"),

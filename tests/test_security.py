@@ -17,22 +17,24 @@ import json
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh
 
-from swarmpose.runtime import zconfig
+from swarmpose.consensus.problem import build_problem, evaluate
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import load_scenario, save_scenario
+from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import Security
-from tests.runtime_helpers import REPO, read_report, unique_namespace, wait_until_gone
-from swarmpose.tools.scenarios import generators
 from swarmpose.tools.deployment.certs import make_pki
 from swarmpose.tools.deployment.inventory import SecuritySpec
 from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
-from swarmpose.consensus.problem import build_problem, evaluate
+from swarmpose.tools.scenarios import generators
+from tests.runtime_helpers import REPO, read_report, unique_namespace, wait_until_gone
 
 pytestmark = pytest.mark.processes
 
@@ -67,7 +69,7 @@ class SecureSite:
         return Security(tls_ca=str(tls / "ca.pem"), tls_cert=str(cert), tls_key=str(key), user=user,
                         password=password if password is not None else (self.password(user) if user else None))
 
-    def open(self, security: Security, endpoint: str | None = None):
+    def open(self, security: Security, endpoint: str | None = None) -> zenoh.Session:
         conf = zconfig.client_config([endpoint or self.endpoint], connect_timeout_ms=REFUSE_TIMEOUT_MS,
                                      security=security)
         return zconfig.open_session(conf, "test client")
@@ -88,7 +90,7 @@ def site(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def rogue_pki(tmp_path_factory) -> Path:
+def rogue_pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A second, untrusted CA with its own router and client certificates."""
     directory = tmp_path_factory.mktemp("rogue-pki")
     make_pki(directory, {"router-local": []}, ["clients-local"])
@@ -129,13 +131,13 @@ def test_wrong_credentials_and_untrusted_certificates_are_refused(site, rogue_pk
     assert opened == {name: name == "valid" for name in attempts}
 
 
-def _collect(session, key: str) -> list[bytes]:
+def _collect(session: zenoh.Session, key: str) -> list[bytes]:
     got: list[bytes] = []
     session.declare_subscriber(key, lambda sample: got.append(sample.payload.to_bytes()))
     return got
 
 
-def _wait_for(predicate, timeout: float = 3.0) -> bool:
+def _wait_for(predicate: Callable[[], bool], timeout: float = 3.0) -> bool:
     deadline = time.monotonic() + timeout
     while not predicate() and time.monotonic() < deadline:
         time.sleep(0.02)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,9 @@ def _read(path: Path) -> dict:
     return json.loads(path.read_text())
 
 
-def test_simulate_pose_writes_the_report(run_cli, scenario_file, tmp_path: Path) -> None:
+def test_simulate_pose_writes_the_report(
+    run_cli: Callable[..., tuple[int, str, str]], scenario_file: Callable[..., Path], tmp_path: Path
+) -> None:
     scenario = scenario_file("paper-ring", agents=5, seed=0)
     out = tmp_path / "run.json"
     code, stdout, _ = run_cli("simulate", scenario, "--json", out)
@@ -39,7 +42,9 @@ def test_simulate_pose_writes_the_report(run_cli, scenario_file, tmp_path: Path)
     assert "converged" in stdout
 
 
-def test_simulate_broken_edge_reports_the_drift(run_cli, scenario_file, tmp_path: Path) -> None:
+def test_simulate_broken_edge_reports_the_drift(
+    run_cli: Callable[..., tuple[int, str, str]], scenario_file: Callable[..., Path], tmp_path: Path
+) -> None:
     scenario = scenario_file("paper-ring", agents=5, seed=1)
     out = tmp_path / "broken.json"
     code, stdout, _ = run_cli("simulate", scenario, "--mode", "translation", "--consistency", "broken-edge",
@@ -54,7 +59,9 @@ def test_simulate_broken_edge_reports_the_drift(run_cli, scenario_file, tmp_path
     assert "inconsistent measurements" in stdout
 
 
-def test_simulate_raw_async_and_options(run_cli, scenario_file, tmp_path: Path) -> None:
+def test_simulate_raw_async_and_options(
+    run_cli: Callable[..., tuple[int, str, str]], scenario_file: Callable[..., Path], tmp_path: Path
+) -> None:
     scenario = scenario_file("paper-ring", agents=5, seed=2)
     out = tmp_path / "raw.json"
     code, _, _ = run_cli("simulate", scenario, "--consistency", "raw", "--steps", "200", "--json", out)
@@ -69,7 +76,9 @@ def test_simulate_raw_async_and_options(run_cli, scenario_file, tmp_path: Path) 
     assert doc["schedule"] == "async" and doc["step_size"] == 0.2 and doc["distance_to_equilibrium"] < 1e-8
 
 
-def test_simulate_errors_are_one_line(run_cli, tmp_path: Path, scenario_file) -> None:
+def test_simulate_errors_are_one_line(
+    run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, scenario_file: Callable[..., Path]
+) -> None:
     code, _, err = run_cli("simulate", tmp_path / "missing.json")
     assert code == 1 and err.count("\n") == 1 and "missing.json" in err
     scenario = scenario_file("paper-ring", agents=5, seed=0)
@@ -77,7 +86,9 @@ def test_simulate_errors_are_one_line(run_cli, tmp_path: Path, scenario_file) ->
     assert code == 1 and "step size" in err and err.count("\n") == 1
 
 
-def test_figures_writes_both_pngs(run_cli, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_figures_writes_both_pngs(
+    run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from swarmpose.tools.plots import paper_figures
 
     monkeypatch.setattr(paper_figures, "DIVERGENCE_TIME", 10.0)

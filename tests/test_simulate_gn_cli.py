@@ -7,8 +7,8 @@ import json
 import numpy as np
 
 from swarmpose.problem.scenario import save_scenario
-from swarmpose.tools.scenarios import generators
 from swarmpose.tools.cli import main
+from swarmpose.tools.scenarios import generators
 
 
 def test_simulate_gauss_newton_reaches_the_centralized_cost(tmp_path, capsys):

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from swarmpose.geometry import pose, so2, so3
 from swarmpose.errors import GeometryError
+from swarmpose.geometry import pose, so2, so3
 
 PROPERTY = settings(max_examples=60, deadline=None, database=None)
 EPS = np.finfo(np.float64).eps
@@ -23,6 +23,7 @@ t3 = st.tuples(coord, coord, coord).map(np.array)
 t2 = st.tuples(coord, coord).map(np.array)
 se3 = st.tuples(t3, rotvec3).map(lambda p: (p[0], so3.exp(p[1])))
 se2 = st.tuples(t2, st.floats(-10.0, 10.0)).map(lambda p: (p[0], so2.exp(p[1])))
+Pose = tuple[np.ndarray, np.ndarray]  # (t, R)
 
 
 def close(a, b, scale=1.0):
@@ -30,7 +31,7 @@ def close(a, b, scale=1.0):
     return np.abs(ta - tb).max() <= 1e-12 * max(1.0, scale) and np.abs(Ra - Rb).max() <= 1e-14
 
 
-def identity(d):
+def identity(d: int) -> Pose:
     return np.zeros(d), np.eye(d)
 
 
@@ -98,7 +99,7 @@ def test_compose_and_inverse_identities(group):
 
     @PROPERTY
     @given(strategy, strategy, strategy)
-    def check(a, b, c):
+    def check(a: Pose, b: Pose, c: Pose) -> None:
         e = identity(d)
         ia = pose.inverse(*a)
         assert close(pose.compose(*a, *ia), e, 100)

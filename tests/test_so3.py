@@ -11,8 +11,8 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy import stats
 
-from swarmpose.geometry import so3
 from swarmpose.errors import GeometryError
+from swarmpose.geometry import so3
 
 PROPERTY = settings(max_examples=60, deadline=None, database=None)
 EPS = np.finfo(np.float64).eps
@@ -333,7 +333,7 @@ def test_retraction_is_batched_and_projects_rowwise():
     deltas = np.array([[0.1, 0.0, 0.0], [0.0, 3.0, 4.0], [0.0, 0.0, 0.0]])
     Psi = so3.retraction(deltas)
     assert Psi.shape == (3, 3, 3)
-    assert np.allclose(so3.skew_vector(Psi), [[0.1, 0, 0], [0, 0.6, 0.8], [0, 0, 0]], atol=1e-15)
+    assert np.allclose(so3.skew_vector(Psi), [[0.1, 0.0, 0.0], [0.0, 0.6, 0.8], [0.0, 0.0, 0.0]], atol=1e-15)
 
 
 def test_beta_at_zero_and_one():

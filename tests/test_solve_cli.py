@@ -5,15 +5,17 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from swarmpose.geometry import so3
 from swarmpose.errors import SwarmposeError
-from tests.test_pgo_cost import loop_cost, random_graph
+from swarmpose.geometry import so3
 from swarmpose.tools.commands import scenario as cmd_scenario
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+from tests.test_pgo_cost import loop_cost, random_graph
 
 DATASETS = ["parking-garage.g2o", "sphere_bignoise_vertex3.g2o", "torus3D.g2o", "sphere2500.g2o",
             "intel.g2o", "input_M3500_g2o.g2o"]
@@ -22,7 +24,9 @@ EYE21 = "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1"
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", DATASETS)
-def test_solution_file_reproduces_the_reported_cost(datasets_dir, run_cli, tmp_path, name: str) -> None:
+def test_solution_file_reproduces_the_reported_cost(
+    datasets_dir: Path, run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, name: str
+) -> None:
     sol, tum, report = tmp_path / "sol.g2o", tmp_path / "traj.txt", tmp_path / "report.json"
     code, out, err = run_cli("solve", datasets_dir / name, "--out", sol, "--tum", tum, "--json", report)
     assert code == 0, err
@@ -34,6 +38,7 @@ def test_solution_file_reproduces_the_reported_cost(datasets_dir, run_cli, tmp_p
     assert data["method"] == "rs+ps" and data["converged"] is True
     solution = read_g2o(sol)
     original = read_g2o(datasets_dir / name)
+    assert solution.initial_t is not None and solution.initial_R is not None  # the solution's VERTEX lines
     assert np.array_equal(solution.t, original.t) and solution.m == original.m
     assert loop_cost(solution, solution.initial_t, solution.initial_R) == pytest.approx(data["cost"], rel=1e-9)
     assert data["cost"] == pytest.approx(data["cost_rotation"] + data["cost_translation"], rel=1e-12)
@@ -45,7 +50,7 @@ def test_solution_file_reproduces_the_reported_cost(datasets_dir, run_cli, tmp_p
         assert np.allclose(so3.from_quaternion(rows[:, 4:]), solution.initial_R, atol=1e-12)
 
 
-def test_methods_structure_and_full_information(run_cli, tmp_path) -> None:
+def test_methods_structure_and_full_information(run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path) -> None:
     graph, _, _ = random_graph(np.random.default_rng(3), n=30, loops=30, rot_std=0.05, trans_std=0.1)
     path = tmp_path / "g.g2o"
     write_g2o(path, graph)
@@ -66,7 +71,7 @@ def test_methods_structure_and_full_information(run_cli, tmp_path) -> None:
     assert "ā =" in out
 
 
-def _g2o(tmp_path, lines: list[str]):
+def _g2o(tmp_path: Path, lines: list[str]) -> Path:
     path = tmp_path / "bad.g2o"
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -82,21 +87,22 @@ def _g2o(tmp_path, lines: list[str]):
         ([f"EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 {EYE21}"], "no VERTEX lines"),
     ],
 )
-def test_bad_input_is_a_one_line_error(run_cli, tmp_path, lines: list[str], message: str) -> None:
+def test_bad_input_is_a_one_line_error(run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, lines: list[str],
+                                       message: str) -> None:
     extra = ["--init", "file"] if message == "no VERTEX lines" else []
     code, out, err = run_cli("solve", _g2o(tmp_path, lines), *extra)
     assert code == 1
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
-def _perturb(*argv: str) -> int:
+def _perturb(*argv: str | Path) -> int:
     parser = argparse.ArgumentParser(prog="swarmpose")
     cmd_scenario.register(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["scenario", "perturb", *map(str, argv)])
     return args.func(args)
 
 
-def test_perturb_eta_and_isotropic(tmp_path, capsys) -> None:
+def test_perturb_eta_and_isotropic(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     graph, t_true, R_true = random_graph(np.random.default_rng(8), n=40, loops=40, rot_std=0.02, trans_std=0.05)
     path, ref = tmp_path / "g.g2o", tmp_path / "ref.g2o"
     write_g2o(path, graph)
@@ -118,7 +124,7 @@ def test_perturb_eta_and_isotropic(tmp_path, capsys) -> None:
         _perturb(path, "--rot-noise-deg", "1", "--out", tmp_path / "x.g2o")
 
 
-def test_bench_solve_writes_json(run_cli, tmp_path) -> None:
+def test_bench_solve_writes_json(run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path) -> None:
     graph, _, _ = random_graph(np.random.default_rng(4), n=20, loops=20)
     folder = tmp_path / "data"
     folder.mkdir()

@@ -5,22 +5,39 @@ hostile messages, and its messages round-trip through the wire format."""
 
 from __future__ import annotations
 
+from itertools import pairwise
+from pathlib import Path
+
 import numpy as np
+import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.gauss_newton.two_level.stages import DONE, EXCHANGE, GATHER, Exchange, Gather, StageMessage, StagePayload, StageRunner
+from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
+from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
+from swarmpose.gauss_newton.two_level.stages import (
+    DONE,
+    EXCHANGE,
+    GATHER,
+    Exchange,
+    Exchanged,
+    Gather,
+    Gathered,
+    Program,
+    StageMessage,
+    StagePayload,
+    StageRunner,
+)
 from swarmpose.pgo.cost import ISOTROPIC
 from swarmpose.pgo.linearise import BlockSystem, linearise
 from swarmpose.pgo.pipeline import solve
-from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
-from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
+from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.runtime.wire import REASONS, Rejected
-from tests.test_gauss_newton_team import trajectory_team
 from swarmpose.tools.formats.g2o import read_g2o
 from swarmpose.tools.simulation.two_level import run_stages, simulate_two_level
+from tests.test_gauss_newton_team import trajectory_team
 
 GAP = 1e-6
 
@@ -41,7 +58,7 @@ def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
 
     ids = [local.agent for local in team.locals]
 
-    def program(local):
+    def program(local: LocalGraph) -> Program[np.ndarray]:
         layout = Layout(local, ~local.anchored, 6)
         ext_t = np.concatenate([t_all[local.poses], t_all[local.foreign]])
         ext_R = np.concatenate([R_all[local.poses], R_all[local.foreign]])
@@ -59,7 +76,8 @@ def test_two_level_cg_solves_the_team_system_like_a_direct_solver() -> None:
                for local in team.locals]
     run_stages(runners)
     got = np.zeros((g.n, 6))
-    for local, runner in zip(team.locals, runners):
+    for local, runner in zip(team.locals, runners, strict=True):
+        assert isinstance(runner.result, np.ndarray)  # what program() returns
         got[local.poses[~local.anchored]] = runner.result.reshape(-1, 6)
     assert np.allclose(got[1:], expected, rtol=0, atol=1e-8 * np.abs(expected).max())
 
@@ -69,7 +87,7 @@ def test_a_four_agent_split_reaches_the_centralized_cost_and_the_cost_never_rise
     run = simulate_two_level(team)
     assert run.finished
     assert abs(run.cost - f_star) <= GAP * f_star
-    assert len(run.costs) >= 2 and all(b <= a for a, b in zip(run.costs, run.costs[1:]))  # PS's acceptance rule
+    assert len(run.costs) >= 2 and all(b <= a for a, b in pairwise(run.costs))  # PS's acceptance rule
 
 
 def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
@@ -81,7 +99,7 @@ def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
     assert np.array_equal(clean.t, lossy.t) and np.array_equal(clean.R, lossy.R)
 
 
-def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(datasets_dir) -> None:
+def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(datasets_dir: Path) -> None:
     """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
     from swarmpose.tools.scenarios.generators import from_g2o
     from swarmpose.tools.simulation.gauss_newton import build_team
@@ -97,8 +115,8 @@ def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
     local = team.locals[1]
     layout = Layout(local, ~local.anchored, 1)
 
-    def exchange_once():
-        received = yield Exchange(np.ones((layout.separator_ids.size, 2)))
+    def exchange_once() -> Program[Exchanged]:
+        received: Exchanged = yield Exchange(np.ones((layout.separator_ids.size, 2)))
         return received
 
     runner = StageRunner(local, [loc.agent for loc in team.locals], layout.separator_ids, exchange_once())
@@ -110,6 +128,7 @@ def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
         ids = Layout(other, ~other.anchored, 1).separator_ids
         runner.receive(StageMessage(b, 0, StagePayload(EXCHANGE, ids=ids, rows=np.full((ids.size, 2), float(b))), None))
     assert runner.advance() and runner.done
+    assert isinstance(runner.result, dict)  # what exchange_once() returns
     for b, (slots, rows) in runner.result.items():
         assert np.all(rows == b) and slots.size == local.receives[b].size
 
@@ -127,17 +146,22 @@ _payload = st.one_of(
 
 @settings(max_examples=80, deadline=None)
 @given(_payload, st.one_of(st.none(), _payload), st.integers(0, 10**6), st.integers(0, 2**31 - 1))
-def test_stage_messages_round_trip(current, previous, stage, inc) -> None:
+def test_stage_messages_round_trip(current: StagePayload, previous: StagePayload | None, stage: int,
+                                   inc: int) -> None:
     msg = decode_stage_state(encode_stage_state(7, inc, 3, 12.5, stage, current, previous), 7)
     assert not isinstance(msg, Rejected) and (msg.stage, msg.inc, msg.k) == (stage, inc, 3)
     for sent, got in ((current, msg.current), (previous, msg.previous)):
         if sent is None:
             assert got is None
             continue
+        assert got is not None
         assert got.kind == sent.kind
+        # exchange payloads carry ids and rows, gather payloads their contributions (built so above)
         if sent.kind == EXCHANGE:
+            assert sent.ids is not None and sent.rows is not None and got.ids is not None and got.rows is not None
             assert np.array_equal(got.ids, sent.ids) and np.array_equal(got.rows, sent.rows)
         if sent.kind == GATHER:
+            assert sent.known is not None and got.known is not None
             assert got.known.keys() == sent.known.keys()
             assert all(np.array_equal(got.known[a], sent.known[a]) for a in sent.known)
 
@@ -166,7 +190,7 @@ def test_malformed_stage_messages_name_their_fault() -> None:
     assert decode_stage_state(odd, 2) == Rejected("type")
 
 
-def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch) -> None:
+def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch: pytest.MonkeyPatch) -> None:
     """Large blocks get their modes from shift-invert Lanczos; they are the dense solver's lowest
     modes of (N_A, H_AA) — the six rigid motions (a multiple eigenvalue) included: same Rayleigh
     quotients, H_AA-orthonormal."""
@@ -217,8 +241,10 @@ def test_mutated_stage_messages_are_rejected_with_a_reason_or_decode_sane() -> N
         accepted += 1
         for payload in (msg.current, msg.previous):
             if payload is not None and payload.kind == EXCHANGE:
+                assert payload.rows is not None and payload.ids is not None
                 assert payload.rows.shape[0] == payload.ids.size and np.all(np.isfinite(payload.rows))
             if payload is not None and payload.kind == GATHER:
+                assert payload.known is not None
                 assert all(np.all(np.isfinite(v)) for v in payload.known.values())
     assert {"msgpack", "type", "shape"} <= reasons and accepted > 0
 
@@ -229,14 +255,14 @@ def test_contributions_of_the_wrong_length_are_ignored_and_a_broken_program_stop
     ids = [loc.agent for loc in team.locals]
     layout = Layout(local, ~local.anchored, 1)
 
-    def program():
-        parts = yield Gather(np.ones(2), size=lambda a: 2)
+    def program() -> Program[Gathered]:
+        parts: Gathered = yield Gather(np.ones(2), size=lambda a: 2)
         if parts[0][0] < 0:  # numbers that fit every check but break the maths
             raise ValueError("negative")
         return parts
 
-    def everyone(values):
-        return StagePayload(GATHER, known={a: values for a in ids})
+    def everyone(values: np.ndarray) -> StagePayload:
+        return StagePayload(GATHER, known=dict.fromkeys(ids, values))
 
     b = local.neighbours[0]
     runner = StageRunner(local, ids, layout.separator_ids, program())

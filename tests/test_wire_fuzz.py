@@ -18,7 +18,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarmpose.consensus import messages
-
 from swarmpose.runtime import wire
 from swarmpose.runtime.neighbours import NeighbourTable
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csgraph
 
-from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import rotation
 from swarmpose.problem.graph import PoseGraph, adjacency
 
 # §VI: agent 1's measurement of agent 2 is "increased by 2.5 % in magnitude".
@@ -135,8 +135,8 @@ def pairwise_violation(graph: PoseGraph) -> dict[str, float]:
     Evaluated on the fused measurements (one per direction).
     """
     g = fuse_graph(graph)
-    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(g.i, g.j))}
-    rev = np.array([index[(int(b), int(a))] for a, b in zip(g.i, g.j)], dtype=np.int64)
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(g.i, g.j, strict=True))}
+    rev = np.array([index[(int(b), int(a))] for a, b in zip(g.i, g.j, strict=True)], dtype=np.int64)
     closure = g.R @ g.R[rev]
     ang = np.linalg.norm(rotation.log(closure), axis=-1)
     trans = np.linalg.norm(g.t + np.einsum("kab,kb->ka", g.R, g.t[rev]), axis=-1)
@@ -159,7 +159,7 @@ def tree_poses(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """
     g = fuse_graph(graph)
     order, parent = _spanning_tree(g.n, g.i, g.j)
-    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(g.i, g.j))}
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(g.i, g.j, strict=True))}
     d = g.dimension
     t = np.zeros((g.n, d))
     R = np.tile(np.eye(d), (g.n, 1, 1))
@@ -171,7 +171,7 @@ def tree_poses(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     for level in range(1, int(depth.max(initial=0)) + 1):
         vs = np.flatnonzero(depth == level)
         ps = parent[vs]
-        ks = np.array([index[(int(p), int(v))] for p, v in zip(ps, vs)], dtype=np.int64)
+        ks = np.array([index[(int(p), int(v))] for p, v in zip(ps, vs, strict=True)], dtype=np.int64)
         t[vs] = t[ps] + np.einsum("kab,kb->ka", R[ps], g.t[ks])
         R[vs] = R[ps] @ g.R[ks]
         x[vs] = x[ps] + x_meas[ks]

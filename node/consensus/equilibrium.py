@@ -33,6 +33,7 @@ takes plain arrays.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
@@ -70,7 +71,7 @@ class Equilibrium:
             y[1:] = self._lu.solve(np.ascontiguousarray(b[1:]))
         return y - y.mean(axis=0)
 
-    def point(self, delta: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    def point(self, delta: np.ndarray, mean: npt.ArrayLike) -> np.ndarray:
         """The point of the set with the given mean (Theorem 3 with ``c = mean``)."""
         return self.formation(delta) + np.asarray(mean, dtype=np.float64)
 
@@ -83,7 +84,7 @@ class Equilibrium:
         """Relative distance of ``state`` (n, d) to the set (9)/(11) (:func:`relative_distance`)."""
         return relative_distance(state, self.nearest(state, delta))
 
-    def distance_to_point(self, state: np.ndarray, delta: np.ndarray, mean: np.ndarray) -> float:
+    def distance_to_point(self, state: np.ndarray, delta: np.ndarray, mean: npt.ArrayLike) -> float:
         """Relative distance of ``state`` to the point with the given mean — for translations under
         a mean-preserving law (translation-only, or (21)), ``mean`` is that of the initial estimates."""
         return relative_distance(state, self.point(delta, mean))

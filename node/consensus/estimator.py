@@ -16,7 +16,12 @@ import numpy as np
 from swarmpose.consensus import law
 from swarmpose.consensus.law import Bundle, LocalMeasurements, build_local
 from swarmpose.consensus.messages import (
-    MeasurementSet, State, decode_measurements, decode_state, encode_measurements, encode_state,
+    MeasurementSet,
+    State,
+    decode_measurements,
+    decode_state,
+    encode_measurements,
+    encode_state,
 )
 from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
 from swarmpose.errors import SwarmposeError
@@ -48,6 +53,7 @@ class ConsensusEstimator:
         self.eps = step_size
         self._t = problem.initial_t.astype(np.float64).copy()
         if mode == "translation":
+            assert problem.known_R is not None  # refused above
             self._x = rotation.log(problem.known_R)
         else:
             self._x = problem.initial_x.astype(np.float64).copy()
@@ -86,8 +92,12 @@ class ConsensusEstimator:
             missing = [j for j, m in neighbour_measurements.items() if m.known_R is None]
             if missing:
                 raise SwarmposeError(f"agent {p.agent}: neighbours {missing} did not send their known rotation")
-            known = {p.agent: p.known_R, **{j: m.known_R for j, m in neighbour_measurements.items()}}
-        self.local = build_local(p.agent, Bundle(to=p.to, t=p.t, R=p.R), neighbour_measurements, self.consistency, known)
+            assert p.known_R is not None  # __init__ refuses translation mode without it
+            # no neighbour is missing its rotation (checked above), so the filter drops nothing
+            known = {p.agent: p.known_R,
+                     **{j: m.known_R for j, m in neighbour_measurements.items() if m.known_R is not None}}
+        self.local = build_local(p.agent, Bundle(to=p.to, t=p.t, R=p.R), neighbour_measurements, self.consistency,
+                                 known)
         if self.eps is None:
             degrees = [self.local.degree] + [len(np.unique(m.to)) for m in neighbour_measurements.values()]
             self.eps = law.step_size(max(degrees))
@@ -100,6 +110,7 @@ class ConsensusEstimator:
 
     def step(self, latest: Mapping[int, State], scale: float = 1.0) -> None:
         assert self.local is not None, "start() must run before step()"
+        assert self.eps is not None  # start() sets it when not given
         nbrs = self.local.neighbours.tolist()
         t_nb = np.stack([latest[j].t for j in nbrs])
         x_nb = np.stack([latest[j].x for j in nbrs])

@@ -109,6 +109,14 @@ class ConsensusJudge:
     def extra_report(self, estimates: Mapping[int, State]) -> dict[str, Any]:
         return {}
 
+    def diagnosis(self, tol: float) -> str:
+        if not self.consistent:
+            v = self.violation
+            return (f"inconsistent measurements (minimal consistency violated: ‖Σδx‖ = "
+                    f"{v['minimal_violation_x']:.3g}, ‖Σδt‖ = {v['minimal_violation_t']:.3g}): "
+                    "no equilibrium, the mean drifts")
+        return f"measurements minimally consistent; Theorem 3 equilibrium known; tol {tol:g}"
+
     def _evaluate(self, t: np.ndarray, x: np.ndarray) -> Evaluation:
         ev = evaluate(self.problem, t, x, mean_preserving=False)
         if ev.delta_t is not None:

@@ -34,27 +34,34 @@ from typing import Protocol
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
-from swarmpose.geometry import rotation, so3
 from swarmpose.consensus.consistency import (
-    BROKEN_EDGE_FACTOR, fuse, pairwise_rotation_vectors, pairwise_rotations,
+    BROKEN_EDGE_FACTOR,
+    fuse,
+    pairwise_rotation_vectors,
+    pairwise_rotations,
     pairwise_translations,
 )
+from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import rotation, so3
 from swarmpose.problem.graph import PoseGraph
-
 
 
 class RawMeasurements(Protocol):
     """One agent's raw measurements: row k is its measurement of agent ``to[k]``.
 
-    ``swarmpose.runtime.wire.MeasurementSet`` has this shape; optional ``kappa``/``tau`` weights are
-    read when present (default 1).
+    :class:`swarmpose.consensus.messages.MeasurementSet` and :class:`Bundle` have this shape;
+    optional ``kappa``/``tau`` weights are read when present (default 1).
     """
 
-    to: np.ndarray
-    t: np.ndarray
-    R: np.ndarray
+    @property
+    def to(self) -> np.ndarray: ...
+
+    @property
+    def t(self) -> np.ndarray: ...
+
+    @property
+    def R(self) -> np.ndarray: ...
 
 
 @dataclass(frozen=True)
@@ -138,29 +145,16 @@ def build_local(
     give the same offsets.
     """
     if consistency not in CONSISTENCY_OPTIONS:
-        raise SwarmposeError(f"unknown consistency option {consistency!r}; expected one of {', '.join(CONSISTENCY_OPTIONS)}")
+        raise SwarmposeError(f"unknown consistency option {consistency!r}; expected one of "
+                             f"{', '.join(CONSISTENCY_OPTIONS)}")
     to, t, R, kappa, tau = _rows_to(mine)
     if len(to) == 0:
         raise SwarmposeError(f"agent {agent} has no measurements")
     if np.any(to == agent):
         raise SwarmposeError(f"agent {agent} measures itself")
     neighbours, group = np.unique(to, return_inverse=True)
-    k = len(neighbours)
-    t_mine, R_mine, _, _ = fuse(group.ravel(), t, R, kappa, tau, k)
-    d = t_mine.shape[1]
-    t_theirs = np.zeros((k, d))
-    R_theirs = np.zeros((k, d, d))
-    for row, j in enumerate(neighbours.tolist()):
-        if j not in theirs:
-            raise SwarmposeError(f"agent {agent} has no measurements from neighbour {j}")
-        _, tj, Rj, kj, uj = _rows_to(theirs[j], agent)
-        if len(tj) == 0:
-            raise SwarmposeError(f"neighbour {j} has no measurement of agent {agent}; every edge needs both directions")
-        if tj.shape[1] != d:
-            raise SwarmposeError(f"neighbour {j} sent {tj.shape[1]}-D measurements, agent {agent} is {d}-D")
-        ft, fR, _, _ = fuse(np.zeros(len(tj), dtype=np.int64), tj, Rj, kj, uj, 1)
-        t_theirs[row], R_theirs[row] = ft[0], fR[0]
-
+    t_mine, R_mine, _, _ = fuse(group.ravel(), t, R, kappa, tau, len(neighbours))
+    t_theirs, R_theirs = _theirs(agent, neighbours, theirs, t_mine.shape[1])
     if consistency == "raw":
         x_offset = rotation.log(R_mine)
         t_offset = t_mine.copy()
@@ -179,7 +173,26 @@ def build_local(
     return local
 
 
-def break_measurement(local: LocalMeasurements, neighbour: int, factor: float = BROKEN_EDGE_FACTOR) -> LocalMeasurements:
+def _theirs(agent: int, neighbours: np.ndarray, theirs: Mapping[int, RawMeasurements],
+            d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each neighbour's measurements of ``agent``, fused into one per neighbour: ``t (k, d)``, ``R (k, d, d)``."""
+    t_theirs = np.zeros((len(neighbours), d))
+    R_theirs = np.zeros((len(neighbours), d, d))
+    for row, j in enumerate(neighbours.tolist()):
+        if j not in theirs:
+            raise SwarmposeError(f"agent {agent} has no measurements from neighbour {j}")
+        _, tj, Rj, kj, uj = _rows_to(theirs[j], agent)
+        if len(tj) == 0:
+            raise SwarmposeError(f"neighbour {j} has no measurement of agent {agent}; every edge needs both directions")
+        if tj.shape[1] != d:
+            raise SwarmposeError(f"neighbour {j} sent {tj.shape[1]}-D measurements, agent {agent} is {d}-D")
+        ft, fR, _, _ = fuse(np.zeros(len(tj), dtype=np.int64), tj, Rj, kj, uj, 1)
+        t_theirs[row], R_theirs[row] = ft[0], fR[0]
+    return t_theirs, R_theirs
+
+
+def break_measurement(local: LocalMeasurements, neighbour: int,
+                      factor: float = BROKEN_EDGE_FACTOR) -> LocalMeasurements:
     """Scale the agent's own processed measurement of ``neighbour`` (rotation and translation)."""
     rows = np.flatnonzero(local.neighbours == neighbour)
     if len(rows) != 1:
@@ -341,7 +354,8 @@ class StackedMeasurements:
             return 0.5 * (rotate(R, mine) - np.asarray(self._S @ rotate(R[self.neighbour], self.t_theirs)))
         return rotate(R, offset)
 
-    def velocities(self, t: np.ndarray, x: np.ndarray, mode: str = "pose", law: str = "21") -> tuple[np.ndarray, np.ndarray]:
+    def velocities(self, t: np.ndarray, x: np.ndarray, mode: str = "pose",
+                   law: str = "21") -> tuple[np.ndarray, np.ndarray]:
         """:func:`velocities` of every agent at once, from the same state (synchronous)."""
         check_choice(mode, law)
         t_dot = np.zeros_like(t)
@@ -353,7 +367,8 @@ class StackedMeasurements:
             x_dot = _apply_interaction(x, omega)
         return t_dot, x_dot
 
-    def step(self, t: np.ndarray, x: np.ndarray, eps: float, mode: str = "pose", law: str = "21") -> tuple[np.ndarray, np.ndarray]:
+    def step(self, t: np.ndarray, x: np.ndarray, eps: float, mode: str = "pose",
+             law: str = "21") -> tuple[np.ndarray, np.ndarray]:
         """One synchronous Euler step of every agent."""
         t_dot, x_dot = self.velocities(t, x, mode, law)
         return t + eps * t_dot, x + eps * x_dot

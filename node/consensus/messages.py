@@ -25,8 +25,17 @@ import numpy as np
 
 from swarmpose.geometry.rotation import rotation_dim
 from swarmpose.runtime.wire import (
-    MAX_MEAS_BYTES, MAX_MEAS_ENTRIES, VERSION, Rejected, check_stamp, envelope, floats, is_int, relative_pose,
-    rotation, unpack,
+    MAX_MEAS_BYTES,
+    MAX_MEAS_ENTRIES,
+    VERSION,
+    Rejected,
+    check_stamp,
+    envelope,
+    floats,
+    is_int,
+    relative_pose,
+    rotation,
+    unpack,
 )
 
 MAX_STATE_BYTES = 4096
@@ -141,10 +150,11 @@ def decode_measurements(payload: bytes, key_id: int) -> MeasurementSet | Rejecte
         to[k], (t[k], R[k]) = e["to"], relative
     if np.any(to == key_id):
         return Rejected("schema")
-    known = None
+    known: np.ndarray | None = None
     if msg["known_R"] is not None:
-        known = rotation(msg["known_R"], d)
-        if isinstance(known, Rejected):
-            return known
+        decoded = rotation(msg["known_R"], d)
+        if isinstance(decoded, Rejected):
+            return decoded
+        known = decoded
     return MeasurementSet(id=msg["id"], dimension=d, estimator=msg["estimator"], mode=msg["mode"], law=msg["law"],
                           consistency=msg["consistency"], to=to, t=t, R=R, known_R=known)

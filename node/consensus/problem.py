@@ -14,7 +14,14 @@ from functools import cached_property
 import numpy as np
 
 from swarmpose.consensus.equilibrium import Equilibrium, is_minimally_consistent, relative_distance
-from swarmpose.consensus.law import LocalMeasurements, StackedMeasurements, check_choice, locals_from_graph, stack, step_size
+from swarmpose.consensus.law import (
+    LocalMeasurements,
+    StackedMeasurements,
+    check_choice,
+    locals_from_graph,
+    stack,
+    step_size,
+)
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.scenario import Scenario
@@ -55,7 +62,9 @@ def default_law(consistency: str) -> str:
     return "3a" if consistency == "raw" else "21"
 
 
-def build_problem(scenario: Scenario, mode: str = "pose", consistency: str = "pairwise", law: str | None = None) -> Problem:
+def build_problem(
+    scenario: Scenario, mode: str = "pose", consistency: str = "pairwise", law: str | None = None
+) -> Problem:
     """Process a scenario's measurements exactly as its agents would (:func:`locals_from_graph`)."""
     if scenario.owner is not None and not np.array_equal(scenario.owner, np.arange(scenario.n)):
         raise SwarmposeError("the consensus estimator needs one pose per agent; this scenario has an owner map")
@@ -67,7 +76,9 @@ def build_problem(scenario: Scenario, mode: str = "pose", consistency: str = "pa
     x0 = scenario.initial_x.astype(np.float64).copy()
     if mode == "translation":
         if scenario.truth_R is None:
-            raise SwarmposeError("translation mode holds the rotations at their true values; this scenario has no truth")
+            raise SwarmposeError(
+                "translation mode holds the rotations at their true values; this scenario has no truth"
+            )
         known = scenario.truth_R
         x0 = rotation.log(scenario.truth_R)
     locals_ = locals_from_graph(scenario.measurements, consistency, known)

@@ -90,6 +90,9 @@ class GaussNewtonJudge:
     def reference_report(self, estimates: Mapping[int, PoseState]) -> None:
         return None
 
+    def diagnosis(self, tol: float) -> str:
+        return f"centralized optimum f* = {self.f_star:.10g} (RS+PS); judged by the relative cost gap; tol {tol:g}"
+
     def extra_report(self, estimates: Mapping[int, PoseState]) -> dict[str, Any]:
         return {"cost": self.cost, "cost_centralized": self.f_star,
                 "relative_gap": None if self.cost is None else (self.cost - self.f_star) / self.f_star}

@@ -26,7 +26,15 @@ import msgpack
 import numpy as np
 
 from swarmpose.runtime.wire import (
-    MAX_MEAS_BYTES, VERSION, Rejected, check_stamp, envelope, floats, ids, is_int, relative_pose,
+    MAX_MEAS_BYTES,
+    VERSION,
+    Rejected,
+    check_stamp,
+    envelope,
+    floats,
+    ids,
+    is_int,
+    relative_pose,
 )
 
 if TYPE_CHECKING:
@@ -88,7 +96,9 @@ def encode_pose_state(agent: int, inc: int, k: int, stamp: float, phase: str, se
 
 def decode_pose_state(payload: bytes, key_id: int, dimension: int = 3) -> PoseState | Rejected:
     """Validate and decode a multi-pose state received on ``agent/<key_id>/state`` (or ``estimate``)."""
-    msg = envelope(payload, key_id, MAX_POSE_STATE_BYTES, {"id", "inc", "k", "stamp", "phase", "settled", "ids", "t", "R"})
+    msg = envelope(
+        payload, key_id, MAX_POSE_STATE_BYTES, {"id", "inc", "k", "stamp", "phase", "settled", "ids", "t", "R"}
+    )
     if isinstance(msg, Rejected):
         return msg
     if not (is_int(msg["inc"]) and is_int(msg["k"]) and msg["k"] >= 0 and isinstance(msg["phase"], str)

@@ -12,14 +12,14 @@ import numpy as np
 from swarmpose.errors import GeometryError
 
 
-def wrap(theta: np.ndarray) -> np.ndarray:
+def wrap(theta: np.ndarray | float) -> np.ndarray:
     """Wrap angles to (−π, π]."""
     theta = np.asarray(theta, dtype=np.float64)
     wrapped = np.mod(theta + np.pi, 2.0 * np.pi) - np.pi
     return np.where(wrapped == -np.pi, np.pi, wrapped)
 
 
-def exp(theta: np.ndarray) -> np.ndarray:
+def exp(theta: np.ndarray | float) -> np.ndarray:
     """``(..., 2, 2)`` rotation matrices of yaw angles ``(...)``."""
     theta = np.asarray(theta, dtype=np.float64)
     c, s = np.cos(theta), np.sin(theta)
@@ -32,7 +32,7 @@ def log(R: np.ndarray) -> np.ndarray:
     return np.arctan2(R[..., 1, 0], R[..., 0, 0])
 
 
-def hat(theta: np.ndarray) -> np.ndarray:
+def hat(theta: np.ndarray | float) -> np.ndarray:
     """``(..., 2, 2)`` skew matrix ``[[0, −θ], [θ, 0]]``."""
     theta = np.asarray(theta, dtype=np.float64)
     z = np.zeros_like(theta)

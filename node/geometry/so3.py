@@ -11,6 +11,8 @@ matrices) and works in float64.  Conventions:
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -53,7 +55,7 @@ def skew_vector(A: np.ndarray) -> np.ndarray:
     )
 
 
-def _batched(fn, arr: np.ndarray, tail: int) -> np.ndarray:
+def _batched(fn: Callable[[np.ndarray], np.ndarray], arr: np.ndarray, tail: int) -> np.ndarray:
     """Apply a scipy Rotation conversion that takes a 1-D batch to any leading batch shape."""
     lead = arr.shape[: arr.ndim - tail]
     flat = arr.reshape((-1,) + arr.shape[arr.ndim - tail :])
@@ -161,7 +163,7 @@ def interaction_matrix(x: np.ndarray) -> np.ndarray:
     return np.eye(3) + 0.5 * X + coeff[..., None, None] * (X @ X)
 
 
-def beta(norm_delta: np.ndarray) -> np.ndarray:
+def beta(norm_delta: np.ndarray | float) -> np.ndarray:
     """β(‖δ‖) of the Gauss–Newton paper's eq. (8), for ‖δ‖ ≤ 1.
 
     ``(1 − √(1 − ‖δ‖²))/‖δ‖²`` cancels catastrophically as ‖δ‖ → 0; the equal form

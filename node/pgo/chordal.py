@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry.rotation import project
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import BlockSystem
-from swarmpose.geometry.rotation import project
+from swarmpose.problem.graph import PoseGraph
 
 
 def chordal_rotations(graph: PoseGraph, R_fixed: np.ndarray, free: np.ndarray) -> np.ndarray:

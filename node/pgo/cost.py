@@ -18,8 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from swarmpose.problem.graph import PoseGraph
 from swarmpose.geometry.rotation import s_vector
+from swarmpose.problem.graph import PoseGraph
 
 # Information objectives the solvers accept.
 ISOTROPIC, FULL = "isotropic", "full"

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.problem.graph import incidence
 from swarmpose.pgo.linalg import SparseCholesky
+from swarmpose.problem.graph import incidence
 
 
 class LaplacianSystem:

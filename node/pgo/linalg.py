@@ -57,7 +57,9 @@ class SparseCholesky:
         try:
             cholmod.numeric(self._matrix, self._factor)
         except ArithmeticError:
-            raise NotPositiveDefiniteError("normal matrix is not positive definite (is every pose constrained?)") from None
+            raise NotPositiveDefiniteError(
+                "normal matrix is not positive definite (is every pose constrained?)"
+            ) from None
 
     def refactor(self, A: sp.csr_matrix) -> SparseCholesky:
         """Numeric refactorisation of a matrix with the CSR structure given at construction."""
@@ -125,15 +127,15 @@ def inverse_diagonal(A: sp.spmatrix) -> np.ndarray:
     Z = np.zeros_like(G.data)
     for j in range(n - 1, -1, -1):
         first, stop = colptr[j] + 1, colptr[j + 1]
-        S, l = rows[first:stop], unit[first:stop]
+        S, column = rows[first:stop], unit[first:stop]
         lower, upper = np.tril_indices(S.size)
         values = Z[np.searchsorted(keys, S[upper] * n + S[lower])]
         block = np.empty((S.size, S.size))
         block[lower, upper] = values
         block[upper, lower] = values
-        z = -block @ l
+        z = -block @ column
         Z[first:stop] = z
-        Z[colptr[j]] = 1.0 / pivot[j] ** 2 - l @ z
+        Z[colptr[j]] = 1.0 / pivot[j] ** 2 - column @ z
     diagonal = np.empty(n)
     diagonal[p] = Z[colptr[:-1]]
     return diagonal

@@ -44,9 +44,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.problem.graph import PoseGraph
-from swarmpose.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
 from swarmpose.geometry.rotation import cross, rotate_vector_frame, rotation_dim, s_vector, skew_jacobian
+from swarmpose.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
+from swarmpose.problem.graph import PoseGraph
 
 # Lever arms of the δ_i columns of the translation rows (module docstring).
 LEVER_ESTIMATE, LEVER_MEASUREMENT = "estimate", "measurement"

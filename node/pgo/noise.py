@@ -22,10 +22,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry import rotation
 from swarmpose.geometry.pose import relative
+from swarmpose.problem.graph import PoseGraph
 
 
 def _noise_free(graph: PoseGraph, t_ref: np.ndarray, R_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -67,7 +67,9 @@ def add_isotropic_noise(
     kappa = np.full(m, 1.0 / (2.0 * rotation_std**2))
     # Information the g2o reader maps back to these κ, τ: 3-D κ = 3/(2 tr I_RR⁻¹), 2-D κ = I_θθ.
     rotation_info = 2.0 * kappa if d == 3 else kappa
-    diagonal = np.concatenate([np.repeat(tau[:, None], d, 1), np.repeat(rotation_info[:, None], d * (d - 1) // 2, 1)], 1)
+    diagonal = np.concatenate(
+        [np.repeat(tau[:, None], d, 1), np.repeat(rotation_info[:, None], d * (d - 1) // 2, 1)], 1
+    )
     information = diagonal[:, :, None] * np.eye(diagonal.shape[1])
     return replace(noisy, kappa=kappa, tau=tau, information=information)
 
@@ -92,7 +94,7 @@ def chain(graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
     cost = np.where(hi[first] - lo[first] == 1, 1.0, 2.0)
     tree = csgraph.minimum_spanning_tree(sp.csr_matrix((cost, (lo[first], hi[first])), shape=(n, n)))
     order, parent = csgraph.breadth_first_order(tree, 0, directed=False)
-    edge_of = dict(zip(pairs.tolist(), first.tolist()))
+    edge_of = dict(zip(pairs.tolist(), first.tolist(), strict=True))
     t = np.zeros((n, d))
     R = np.broadcast_to(np.eye(d), (n, d, d)).copy()
     if graph.initial_R is not None and graph.initial_t is not None:

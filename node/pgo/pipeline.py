@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.chordal import chordal_rotations, positions
 from swarmpose.pgo.cost import ISOTROPIC, CostParts, objective, sesync_cost
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linearise import LEVER_ESTIMATE
 from swarmpose.pgo.ps import COST_THRESHOLD, pose_synchronisation
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS, rotation_synchronisation
+from swarmpose.problem.graph import PoseGraph
 
 METHODS = ("chordal", "rs", "rs+ps", "ps")
 INITS = ("chordal", "file")
@@ -65,6 +65,20 @@ def anchor_of(graph: PoseGraph) -> Anchor:
     return Anchor(free, np.zeros((graph.n, d)), np.broadcast_to(np.eye(d), (graph.n, d, d)).copy())
 
 
+def _check_options(graph: PoseGraph, method: str, init: str, information: str, lever: str, source: str | None) -> None:
+    """Raise :class:`SwarmposeError` for an unknown or impossible combination of options."""
+    if method not in METHODS:
+        raise SwarmposeError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
+    if init not in INITS:
+        raise SwarmposeError(f"unknown initialisation {init!r} (choose from {', '.join(INITS)})")
+    if method == "chordal" and init != "chordal":
+        raise SwarmposeError("method chordal is an initialisation itself; it takes no --init")
+    if information != ISOTROPIC and lever != LEVER_ESTIMATE:
+        raise SwarmposeError("the measurement lever arm (eq. 52) is for the isotropic objective only")
+    if init == "file" and graph.initial_R is None:
+        raise SwarmposeError(f"{source or 'input'}: no VERTEX lines to start from (--init file)")
+
+
 def solve(
     graph: PoseGraph,
     method: str = "rs+ps",
@@ -82,16 +96,7 @@ def solve(
     adds Algorithm 2; ``ps`` is Algorithm 2 straight from the initialisation.  Raises
     :class:`SwarmposeError` for a disconnected graph or an impossible combination of options.
     """
-    if method not in METHODS:
-        raise SwarmposeError(f"unknown method {method!r} (choose from {', '.join(METHODS)})")
-    if init not in INITS:
-        raise SwarmposeError(f"unknown initialisation {init!r} (choose from {', '.join(INITS)})")
-    if method == "chordal" and init != "chordal":
-        raise SwarmposeError("method chordal is an initialisation itself; it takes no --init")
-    if information != ISOTROPIC and lever != LEVER_ESTIMATE:
-        raise SwarmposeError("the measurement lever arm (eq. 52) is for the isotropic objective only")
-    if init == "file" and graph.initial_R is None:
-        raise SwarmposeError(f"{source or 'input'}: no VERTEX lines to start from (--init file)")
+    _check_options(graph, method, init, information, lever, source)
     start = time.perf_counter()
     graph.check_connected(source)
     anchor = anchor_of(graph)

@@ -23,14 +23,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.chordal import positions
 from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
-from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
-from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
+from swarmpose.problem.graph import PoseGraph
 
 # §VIII: cost_th = 1e-7.
 COST_THRESHOLD = 1e-7

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry.rotation import retract, s_vector
 from swarmpose.pgo.cost import measurement_frames
 from swarmpose.pgo.laplacian import LaplacianSystem
-from swarmpose.geometry.rotation import retract, s_vector
+from swarmpose.problem.graph import PoseGraph
 
 # §VIII: δ_th = 1e-7 and itr_max = 100 for RS and PS.
 DELTA_THRESHOLD = 1e-7

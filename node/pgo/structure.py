@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.problem.graph import PoseGraph, laplacian
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import inverse_diagonal
+from swarmpose.problem.graph import PoseGraph, laplacian
 
 # Right-hand sides per block solve: 10⁴ × 512 doubles ≈ 40 MB of workspace.
 BLOCK = 512
@@ -65,7 +65,9 @@ def structural_parameter(graph: PoseGraph, weights: np.ndarray | None = None, an
         system = LaplacianSystem(graph.n, graph.i, graph.j, w, free)
         diagonal = _sandwich_diagonal(system, system.gram(w * w))
     k = int(np.argmax(diagonal))
-    return Structure(float(np.sqrt(diagonal[k])), int(np.flatnonzero(free)[k]), "equal" if weights is None else "weighted")
+    return Structure(
+        float(np.sqrt(diagonal[k])), int(np.flatnonzero(free)[k]), "equal" if weights is None else "weighted"
+    )
 
 
 def complete_graph_abar(vertices: int) -> float:

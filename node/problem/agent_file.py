@@ -52,7 +52,9 @@ FORMAT = "swarmpose-agent/1"
 class AgentData(Protocol):
     """What an estimator family builds one agent's estimator from."""
 
-    agent: int
+    @property
+    def agent(self) -> int:
+        """The agent's id (read-only, so frozen dataclasses satisfy the protocol)."""
 
     def local_problem(self) -> LocalProblem:
         """The consensus view: the agent's own raw measurements and start (one pose per agent)."""
@@ -242,7 +244,7 @@ def _consensus(f: Fields, doc: dict[str, Any], agent: int, d: int, name: str) ->
 
 def _trajectory_measurements(f: Fields, section: dict[str, Any], d: int,
                              known: set[int]) -> tuple[np.ndarray, ...]:
-    raw = f.listing(section, "measurements")
+    raw = f.listing(section, "measurements", where="trajectory.measurements")
     m = len(raw)
     i, j = np.zeros(m, dtype=np.int64), np.zeros(m, dtype=np.int64)
     t, R, kappa, tau = np.zeros((m, d)), np.zeros((m, d, d)), np.ones(m), np.ones(m)
@@ -263,10 +265,11 @@ def _trajectory_measurements(f: Fields, section: dict[str, Any], d: int,
 def _trajectory(f: Fields, value: Any, agent: int, d: int) -> Trajectory:
     """The gauss-newton section, validated (every measurement joins known poses; the team holds every owner)."""
     section = f.mapping(value, "trajectory")
-    poses = np.array([f.integer(p, f"trajectory.poses[{k}]", 0)
-                      for k, p in enumerate(f.listing(section, "poses"))], dtype=np.int64)
-    team = [f.integer(a, f"trajectory.team[{k}]", 0) for k, a in enumerate(f.listing(section, "team"))]
-    pairs = f.listing(section, "foreign")
+    raw_poses = f.listing(section, "poses", where="trajectory.poses")
+    poses = np.array([f.integer(p, f"trajectory.poses[{k}]", 0) for k, p in enumerate(raw_poses)], dtype=np.int64)
+    raw_team = f.listing(section, "team", where="trajectory.team")
+    team = [f.integer(a, f"trajectory.team[{k}]", 0) for k, a in enumerate(raw_team)]
+    pairs = f.listing(section, "foreign", where="trajectory.foreign")
     for k, pair in enumerate(pairs):
         if not isinstance(pair, list) or len(pair) != 2:
             raise f.fail(f"trajectory.foreign[{k}]", "expected [pose id, owner agent]")
@@ -281,7 +284,7 @@ def _trajectory(f: Fields, value: Any, agent: int, d: int) -> Trajectory:
         raise f.fail("trajectory.team", "must hold this agent and every owner of a foreign pose (not this agent)")
     i, j, t, R, kappa, tau = _trajectory_measurements(f, section, d, set(poses.tolist()) | set(foreign.tolist()))
     rd = rotation.rotation_dim(d)
-    initial = f.listing(section, "initial", poses.size)
+    initial = f.listing(section, "initial", poses.size, where="trajectory.initial")
     initial_t, initial_x = np.zeros((poses.size, d)), np.zeros((poses.size, rd))
     for k, entry in enumerate(initial):
         entry = f.mapping(entry, f"trajectory.initial[{k}]")

@@ -56,12 +56,14 @@ class Fields:
             raise self.fail(where, "must be positive")
         return float(w)
 
-    def listing(self, doc: dict[str, Any], key: str, length: int | None = None) -> list[Any]:
+    def listing(self, doc: dict[str, Any], key: str, length: int | None = None, where: str | None = None) -> list[Any]:
+        """``doc[key]``, a list (of ``length`` entries); errors name ``where`` (default: the key)."""
         value = doc.get(key)
+        where = key if where is None else where
         if not isinstance(value, list):
-            raise self.fail(key, f"expected a list, got {type(value).__name__}")
+            raise self.fail(where, f"expected a list, got {type(value).__name__}")
         if length is not None and len(value) != length:
-            raise self.fail(key, f"has {len(value)} entries, expected {length}")
+            raise self.fail(where, f"has {len(value)} entries, expected {length}")
         return value
 
     def mapping(self, value: Any, where: str) -> dict[str, Any]:

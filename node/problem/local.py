@@ -39,7 +39,9 @@ class LocalProblem:
 def local_problem(scenario: Scenario, agent: int) -> LocalProblem:
     """Extract agent ``agent``'s local problem (one pose per agent: pose id = agent id)."""
     if scenario.owner is not None and not np.array_equal(scenario.owner, np.arange(scenario.n)):
-        raise SwarmposeError("this scenario gives agents several poses (owner); the consensus agent needs one pose per agent")
+        raise SwarmposeError(
+            "this scenario gives agents several poses (owner); the consensus agent needs one pose per agent"
+        )
     if not 0 <= agent < scenario.n:
         raise SwarmposeError(f"--id {agent} is not an agent of scenario {scenario.name!r} (ids 0..{scenario.n - 1})")
     g = scenario.measurements

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csgraph
 
-from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import rotation
 from swarmpose.problem.graph import PoseGraph, adjacency
 from swarmpose.problem.scenario import Scenario
 

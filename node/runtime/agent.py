@@ -20,6 +20,7 @@ space does not grow.  The newest valid copy (by stamp) wins.
 
 from __future__ import annotations
 
+import functools
 import os
 import secrets
 import threading
@@ -30,12 +31,12 @@ from typing import Any
 
 import zenoh
 
-from swarmpose.runtime import wire, zconfig
 from swarmpose.errors import SwarmposeError
+from swarmpose.runtime import wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
-from swarmpose.runtime.security import Security
 from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.runtime.security import Security
 from swarmpose.runtime.telemetry import Telemetry
 
 HANDSHAKE_RETRY_S = 0.25
@@ -207,17 +208,16 @@ class Agent:
         telemetry = (Telemetry(self.options.telemetry_dir, self.me, self.incarnation)
                      if self.options.telemetry_dir else None)
         with zconfig.open_session(conf, f"agent {self.me}") as session:
-            nbrs = self.neighbours
             token = session.liveliness().declare_token(f"{self.prefix}/alive/{self.me}")
-            entities = [
-                session.declare_queryable(f"{self.prefix}/agent/{self.me}/meas", self._on_meas_query),
-                session.declare_queryable(f"{self.prefix}/agent/{self.me}/status", self._on_status_query),
-                session.declare_queryable(f"{self.prefix}/agent/{self.me}/estimate", self._on_estimate_query),
-                *(session.declare_subscriber(f"{self.prefix}/agent/{j}/state",
-                                             lambda sample, j=j: self._on_state(j, sample)) for j in nbrs),
-                *(session.declare_queryable(f"{self.prefix}/agent/{j}/state",
-                                            lambda query, j=j: self._on_held_state_query(j, query)) for j in nbrs),
-            ]
+            own = f"{self.prefix}/agent/{self.me}"
+            queryables = [session.declare_queryable(f"{own}/meas", self._on_meas_query),
+                          session.declare_queryable(f"{own}/status", self._on_status_query),
+                          session.declare_queryable(f"{own}/estimate", self._on_estimate_query)]
+            queryables += [session.declare_queryable(f"{self.prefix}/agent/{j}/state",
+                                                     functools.partial(self._on_held_state_query, j))
+                           for j in self.neighbours]
+            subscribers = [session.declare_subscriber(f"{self.prefix}/agent/{j}/state",
+                                                      functools.partial(self._on_state, j)) for j in self.neighbours]
             # A lock-step estimator cannot skip a message: block rather than drop when the link is busy.
             congestion = zenoh.CongestionControl.BLOCK if self.estimator.lockstep else zenoh.CongestionControl.DROP
             publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True,
@@ -235,8 +235,10 @@ class Agent:
             finally:
                 token.undeclare()
                 publisher.undeclare()
-                for entity in entities:
-                    entity.undeclare()
+                for queryable in queryables:
+                    queryable.undeclare()
+                for subscriber in subscribers:
+                    subscriber.undeclare()
                 if telemetry is not None:
                     telemetry.close()
         return 0
@@ -252,56 +254,82 @@ class Agent:
         opts = self.options
         period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
         heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
-        neighbours = set(self.neighbours)
-        next_tick = last_publish = time.monotonic()
-        window_start, window_count = next_tick, 0
-        used_version = -1
-        paused = False
-        interval = period or IDLE_WAIT_S
-        last_step = time.perf_counter()
+        clock = _LoopClock(time.monotonic(), period or IDLE_WAIT_S)
         while not self.stopping.is_set():
             for j, payload in opts.faults.due():
                 self.table.offer(j, payload)
-            if opts.pause is not None and not paused and self.iteration >= opts.pause.after:
-                paused = True
-                self.phase = "paused"
-                if self.stopping.wait(opts.pause.seconds):
-                    break
-                self.phase = "running"
-                next_tick = time.monotonic()
-            self._news.clear()
-            version, latest = self.table.snapshot()
-            stepped = version != used_version and neighbours <= latest.keys()
-            if stepped:
-                started = time.perf_counter()
-                changed = self.estimator.step(latest, delay_damping(latest, interval))
-                interval = INTERVAL_SMOOTHING * interval + (1 - INTERVAL_SMOOTHING) * (started - last_step)
-                last_step = started
-                used_version = version
-                self.iteration += 1
-                window_count += 1
-                if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
-                    publish()
-                    last_publish = time.monotonic()
-                if telemetry is not None:
-                    telemetry.row(self.iteration, time.perf_counter() - started, self.table.counters(),
-                                  opts.faults.injected_drops, len(self.table.heard_within(opts.stale_after_s)),
-                                  len(self.table.stale(opts.stale_after_s)), self.estimator.residual())
+            if self._pause_if_due(clock):
+                break
+            stepped = self._step_if_news(clock, publish, telemetry)
             now = time.monotonic()
-            if now - last_publish >= heartbeat:
+            if now - clock.last_publish >= heartbeat:
                 publish()
-                last_publish = now
-            if now - window_start >= 1.0:
-                self._rate = window_count / (now - window_start)
-                window_start, window_count = now, 0
-            next_tick += period
-            delay = next_tick - now
+                clock.last_publish = now
+            if now - clock.window_start >= 1.0:
+                self._rate = clock.window_count / (now - clock.window_start)
+                clock.window_start, clock.window_count = now, 0
+            clock.next_tick += period
+            delay = clock.next_tick - now
             if delay > 0:
                 self.stopping.wait(delay)
-            elif not stepped:
-                next_tick = now
+                continue
+            clock.next_tick = now
+            if not stepped:
                 # nothing new: sleep until a neighbour's state arrives (held-back faulty deliveries
                 # are released by this loop, so then look again soon)
                 self._news.wait(IDLE_WAIT_S if opts.faults.delaying else NEWS_WAIT_S)
-            else:
-                next_tick = now
+
+    def _pause_if_due(self, clock: _LoopClock) -> bool:
+        """``--pause-after``: freeze once at its iteration (no update, no publish); True if stopped meanwhile."""
+        pause = self.options.pause
+        if pause is None or clock.paused or self.iteration < pause.after:
+            return False
+        clock.paused = True
+        self.phase = "paused"
+        if self.stopping.wait(pause.seconds):
+            return True
+        self.phase = "running"
+        clock.next_tick = time.monotonic()
+        return False
+
+    def _step_if_news(self, clock: _LoopClock, publish: Callable[[], None], telemetry: Telemetry | None) -> bool:
+        """One estimator step if a neighbour sent something new since the last one (and every
+        neighbour has been heard); publishes what it produced.  Whether it stepped."""
+        self._news.clear()
+        version, latest = self.table.snapshot()
+        if version == clock.used_version or not set(self.neighbours) <= latest.keys():
+            return False
+        started = time.perf_counter()
+        changed = self.estimator.step(latest, delay_damping(latest, clock.interval))
+        clock.interval = INTERVAL_SMOOTHING * clock.interval + (1 - INTERVAL_SMOOTHING) * (started - clock.last_step)
+        clock.last_step = started
+        clock.used_version = version
+        self.iteration += 1
+        clock.window_count += 1
+        if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
+            publish()
+            clock.last_publish = time.monotonic()
+        if telemetry is not None:
+            opts = self.options
+            telemetry.row(self.iteration, time.perf_counter() - started, self.table.counters(),
+                          opts.faults.injected_drops, len(self.table.heard_within(opts.stale_after_s)),
+                          len(self.table.stale(opts.stale_after_s)), self.estimator.residual())
+        return True
+
+
+@dataclass
+class _LoopClock:
+    """The update loop's timing state: next tick, last publish, the rate window, the last step's
+    neighbour version, whether the injected pause happened, and the smoothed step interval."""
+
+    next_tick: float
+    interval: float
+    last_publish: float = 0.0
+    window_start: float = 0.0
+    window_count: int = 0
+    used_version: int = -1
+    paused: bool = False
+    last_step: float = field(default_factory=time.perf_counter)
+
+    def __post_init__(self) -> None:
+        self.last_publish = self.window_start = self.next_tick

@@ -27,7 +27,7 @@ class Delay:
     jitter_s: float = 0.0
 
     @staticmethod
-    def parse(text: str) -> "Delay":
+    def parse(text: str) -> Delay:
         """``MS`` or ``MS:JITTER`` in milliseconds."""
         try:
             parts = [float(p) for p in text.split(":")]
@@ -46,7 +46,7 @@ class Pause:
     seconds: float
 
     @staticmethod
-    def parse(text: str) -> "Pause":
+    def parse(text: str) -> Pause:
         """``K:SECONDS``."""
         try:
             k, seconds = text.split(":")

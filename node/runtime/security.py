@@ -104,16 +104,24 @@ def check_user(user: str, where: str) -> str:
     return user
 
 
-def load_roles(path: str) -> Roles:
-    """Read a ``swarmpose-acl/1`` roles file (JSON), written by ``deploy plan`` or by hand."""
+def _read_roles(path: str) -> Any:
     try:
-        doc = json.loads(Path(path).read_text())
+        return json.loads(Path(path).read_text())
     except FileNotFoundError:
         raise SwarmposeError(f"--acl {path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SwarmposeError(f"--acl {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
     except json.JSONDecodeError as exc:
         raise SwarmposeError(f"{path}:{exc.lineno}: not valid JSON: {exc.msg}") from None
+
+
+def _is_agent_id(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def load_roles(path: str) -> Roles:
+    """Read a ``swarmpose-acl/1`` roles file (JSON), written by ``deploy plan`` or by hand."""
+    doc = _read_roles(path)
     if not isinstance(doc, dict) or doc.get("format") != ACL_FORMAT:
         raise SwarmposeError(f"{path}: format: expected {ACL_FORMAT!r}")
     namespace = doc.get("namespace", "default")
@@ -122,8 +130,7 @@ def load_roles(path: str) -> Roles:
     routers = doc.get("routers", [])
     if not isinstance(namespace, str) or not namespace or any(c in namespace for c in "/*$?#"):
         raise SwarmposeError(f"{path}: namespace: expected a name without / * $ ? #")
-    if not isinstance(agents, dict) or not all(isinstance(v, int) and not isinstance(v, bool) and v >= 0
-                                               for v in agents.values()):
+    if not isinstance(agents, dict) or not all(_is_agent_id(v) for v in agents.values()):
         raise SwarmposeError(f"{path}: agents: expected an object mapping user names to agent ids")
     for key, value in (("observers", observers), ("routers", routers)):
         if not isinstance(value, list) or not all(isinstance(u, str) for u in value):
@@ -173,7 +180,8 @@ def add_security_options(p: argparse.ArgumentParser, router: bool = False) -> No
     g.add_argument("--tls-cert", default=None, metavar="CERT.pem",
                    help="this process's certificate (router: its server certificate; client: enables mutual TLS)")
     g.add_argument("--tls-key", default=None, metavar="KEY.pem", help="private key of --tls-cert")
-    g.add_argument("--user", default=None, help="user name to authenticate with (at the router; a router: at the routers it links to)")
+    g.add_argument("--user", default=None,
+                   help="user name to authenticate with (at the router; a router: at the routers it links to)")
     g.add_argument("--password-file", default=None, metavar="FILE",
                    help="file whose first line is the password of --user (never give a password on the command line)")
     if router:

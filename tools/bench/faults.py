@@ -23,10 +23,13 @@ from swarmpose.runtime.settings import AgentSettings, FaultSettings
 from swarmpose.tools.launch.spawn import SpawnOptions, spawn
 from swarmpose.tools.scenarios import generators
 
-KILL_RESTART = [{"at": 1.0, "action": "kill", "agent": 3}, {"at": 1.0, "action": "kill", "agent": 11},
-                {"at": 3.0, "action": "restart", "agent": 3}, {"at": 3.0, "action": "restart", "agent": 11}]
-ROUTER_RESTART = [{"at": 1.0, "action": "kill-router"}, {"at": 2.0, "action": "restart-router"}]
-CASES = (
+KILL_RESTART: list[dict[str, Any]] = [
+    {"at": 1.0, "action": "kill", "agent": 3}, {"at": 1.0, "action": "kill", "agent": 11},
+    {"at": 3.0, "action": "restart", "agent": 3}, {"at": 3.0, "action": "restart", "agent": 11},
+]
+ROUTER_RESTART: list[dict[str, Any]] = [{"at": 1.0, "action": "kill-router"}, {"at": 2.0, "action": "restart-router"}]
+# (name, AgentSettings fault fields, fault schedule)
+CASES: tuple[tuple[str, dict[str, Any], list[dict[str, Any]] | None], ...] = (
     ("fault-free", {}, None),
     ("loss 30%", {"loss": 0.3}, None),
     ("loss 60%", {"loss": 0.6}, None),

@@ -23,7 +23,6 @@ from swarmpose.runtime.flags import flag
 from swarmpose.tools.scenarios.generators import PAPER_NOISE_R_DEG, PAPER_NOISE_T, paper_ring, random_geometric
 from swarmpose.tools.simulation.consensus import error_to_truth, run_sync
 
-
 STUDIES = ("scale", "accuracy")
 
 
@@ -62,6 +61,12 @@ def scale(agents: int, seed: int, spread: float | None, modes: list[str], tol: f
     return out
 
 
+def _rms(error: dict[str, Any] | None, key: str) -> float:
+    """The RMS of one statistic of an :func:`error_to_truth` (paper-ring scenarios have their truth)."""
+    assert error is not None
+    return float(error[key]["rms"])
+
+
 def accuracy(seeds: int) -> list[dict[str, Any]]:
     """Medians over seeds of the error to truth, per noise × orientation spread × start."""
     rows = []
@@ -77,7 +82,7 @@ def accuracy(seeds: int) -> list[dict[str, Any]]:
                     run = run_sync(problem, steps=5000, tol=1e-10)
                     converged += int(run.converged)
                     errs.append(error_to_truth(problem, run.t, run.x, scenario.measurements))
-                med = {key: float(np.median([e[key]["rms"] for e in errs]))
+                med = {key: float(np.median([_rms(e, key) for e in errs]))
                        for key in ("rotation_deg", "translation_m", "relative_rotation_deg", "relative_translation_m",
                                    "measurement_relative_rotation_deg", "measurement_relative_translation_m")}
                 rows.append({"noise": noise_name, "orientations": "uniform" if spread is None else "±20°",

@@ -14,6 +14,7 @@ peak resident memory of each run and the time of ā (47), on every file and on a
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import resource
 import statistics
@@ -21,20 +22,23 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from swarmpose.geometry import so2
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.geometry import so2
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.linearise import LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.structure import structural_parameter
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.formats.g2o import read_g2o
+
+if TYPE_CHECKING:
+    import gtsam  # optional: imported where used, when installed
 
 # "best f measured" of ../shared/datasets/README.md (GTSAM LM from chordal, in f).
 README_BEST = {
@@ -103,26 +107,32 @@ def _interleaved(runs: dict[str, Callable[[], Any]], repeat: int) -> dict[str, t
     return {name: (results[name], statistics.median(times[name]), memory[name]) for name in runs}
 
 
-def gtsam_problem(graph: PoseGraph):
+def gtsam_problem(graph: PoseGraph) -> gtsam.NonlinearFactorGraph:
     """The GTSAM factor graph of ``graph``: isotropic precisions 4κ (rotation), 2τ (translation)."""
     import gtsam
 
     G = gtsam.NonlinearFactorGraph()
     if graph.dimension == 3:
         for k in range(graph.m):
-            model = gtsam.noiseModel.Diagonal.Precisions(np.r_[np.full(3, 4.0 * graph.kappa[k]), np.full(3, 2.0 * graph.tau[k])])
-            G.add(gtsam.BetweenFactorPose3(int(graph.i[k]), int(graph.j[k]), gtsam.Pose3(gtsam.Rot3(graph.R[k]), graph.t[k]), model))
+            model = gtsam.noiseModel.Diagonal.Precisions(
+                np.r_[np.full(3, 4.0 * graph.kappa[k]), np.full(3, 2.0 * graph.tau[k])]
+            )
+            pose3 = gtsam.Pose3(gtsam.Rot3(graph.R[k]), graph.t[k])
+            G.add(gtsam.BetweenFactorPose3(int(graph.i[k]), int(graph.j[k]), pose3, model))
         G.add(gtsam.PriorFactorPose3(0, gtsam.Pose3(), gtsam.noiseModel.Diagonal.Variances(np.full(6, 1e-6))))
     else:
         yaw = so2.log(graph.R)
         for k in range(graph.m):
-            model = gtsam.noiseModel.Diagonal.Precisions(np.array([2.0 * graph.tau[k], 2.0 * graph.tau[k], 4.0 * graph.kappa[k]]))
-            G.add(gtsam.BetweenFactorPose2(int(graph.i[k]), int(graph.j[k]), gtsam.Pose2(*graph.t[k], yaw[k]), model))
+            model = gtsam.noiseModel.Diagonal.Precisions(
+                np.array([2.0 * graph.tau[k], 2.0 * graph.tau[k], 4.0 * graph.kappa[k]])
+            )
+            pose2 = gtsam.Pose2(float(graph.t[k, 0]), float(graph.t[k, 1]), float(yaw[k]))
+            G.add(gtsam.BetweenFactorPose2(int(graph.i[k]), int(graph.j[k]), pose2, model))
         G.add(gtsam.PriorFactorPose2(0, gtsam.Pose2(), gtsam.noiseModel.Diagonal.Variances(np.full(3, 1e-6))))
     return G
 
 
-def gtsam_solve(graph: PoseGraph, G) -> tuple[np.ndarray, np.ndarray, int]:
+def gtsam_solve(graph: PoseGraph, G: gtsam.NonlinearFactorGraph) -> tuple[np.ndarray, np.ndarray, int]:
     """GTSAM initialisation + LM (default parameters) → poses (t, R) in pose order, LM iterations."""
     import gtsam
 
@@ -145,7 +155,7 @@ def bench_file(path: Path, repeat: int, use_gtsam: bool) -> dict[str, Any]:
     row: dict[str, Any] = {"file": path.name, "dimension": graph.dimension, "n": graph.n, "m": graph.m,
                            "read_s": time.perf_counter() - start}
     runs: dict[str, Callable[[], Any]] = {
-        method: (lambda method=method: solve(graph, method, source=str(path))) for method in ("chordal", "rs", "rs+ps")
+        method: functools.partial(solve, graph, method, source=str(path)) for method in ("chordal", "rs", "rs+ps")
     }
     if use_gtsam:
         G = gtsam_problem(graph)

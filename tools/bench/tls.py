@@ -26,11 +26,11 @@ from typing import Any
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
-from swarmpose.tools.scenarios import generators
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import cpu_seconds, messages_per_s
 from swarmpose.tools.deployment.inventory import SecuritySpec
 from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
+from swarmpose.tools.scenarios import generators
 
 VARIANTS = {
     "plain": SecuritySpec(),
@@ -108,6 +108,10 @@ def _median(rows: list[dict], key: str) -> float | None:
     return statistics.median(values) if values else None
 
 
+def _ratio(value: float | None, base: float | None) -> float | None:
+    return value / base if value is not None and base else None
+
+
 def bench_tls(options: TlsBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Each variant ``options.repeats`` times, in alternation; medians and ratios to plain TCP."""
     if options.repeats < 1:
@@ -126,7 +130,6 @@ def bench_tls(options: TlsBench, progress: Callable[[dict[str, Any]], None] | No
     keys = ("launch_to_converged_s", "all_alive_to_converged_s", "messages_per_s", "cpu_cores_converged")
     medians = {name: {key: _median(rows, key) for key in keys} for name, rows in runs.items()}
     base = medians["plain"]
-    ratios = {name: {key: (m[key] / base[key] if m[key] is not None and base[key] else None) for key in keys}
-              for name, m in medians.items()}
+    ratios = {name: {key: _ratio(m[key], base[key]) for key in keys} for name, m in medians.items()}
     return {"benchmark": "tls", "agents": options.agents, "seed": options.seed, "rate_hz": options.rate,
             "tol": options.tol, "repeats": options.repeats, "median": medians, "ratio_to_plain": ratios, "runs": runs}

@@ -2,7 +2,8 @@
 
 * ``deploy plan INVENTORY.toml --scenario SCENARIO --out DIR`` writes, per host, the
   per-agent files, Zenoh configurations, credentials, certificates, the exact commands and
-  systemd units (:mod:`swarmpose.tools.deployment.plan`; inventory format in :mod:`swarmpose.tools.deployment.inventory`).
+  systemd units (:mod:`swarmpose.tools.deployment.plan`; inventory format in
+  :mod:`swarmpose.tools.deployment.inventory`).
 * ``deploy certs --out DIR`` makes a development CA, router (server) certificates with the
   given host names / IPs as subject alternative names, and client certificates for
   mutual TLS (:mod:`swarmpose.tools.deployment.certs`).
@@ -15,8 +16,8 @@ import argparse
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.tools.deployment.certs import make_pki
-from swarmpose.tools.deployment.plan import write_plan
 from swarmpose.tools.deployment.inventory import load_inventory
+from swarmpose.tools.deployment.plan import write_plan
 
 
 def register(sub: argparse._SubParsersAction) -> None:

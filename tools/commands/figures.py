@@ -1,4 +1,5 @@
-"""``swarmpose figures``: the analogues of the consensus paper's Fig. 2 and Fig. 3 (:mod:`swarmpose.tools.plots.paper_figures`)."""
+"""``swarmpose figures``: the analogues of the consensus paper's Fig. 2 and Fig. 3
+(:mod:`swarmpose.tools.plots.paper_figures`)."""
 
 from __future__ import annotations
 

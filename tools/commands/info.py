@@ -1,4 +1,5 @@
-"""``swarmpose info FILE``: size, connectivity, degrees, spectrum and consistency of a graph (:func:`swarmpose.tools.evaluation.describe.describe`)."""
+"""``swarmpose info FILE``: size, connectivity, degrees, spectrum and consistency of a graph
+(:func:`swarmpose.tools.evaluation.describe.describe`)."""
 
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ def _run(args: argparse.Namespace) -> int:
         f"{facts['file']} ({facts['kind']}, {facts['dimension']}-D)",
         f"  poses n = {facts['n']}, measurements m = {facts['m']}"
         + (f", edges = {facts['edges']}, agents = {facts['agents']}" if "edges" in facts else ""),
-        f"  connected: {'yes' if facts['connected'] else 'no (%d components)' % facts['components']}",
+        "  connected: " + ("yes" if facts["connected"] else f"no ({facts['components']} components)"),
         f"  degree min/median/max: {deg['min']:g} / {deg['median']:g} / {deg['max']:g}",
         f"  Laplacian λ2 = {facts['lambda2']:.6g}, λmax = {facts['lambda_max']:.6g}",
     ]

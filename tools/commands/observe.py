@@ -38,7 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", default=None, help="adds ground truth (the graph itself comes from the network)")
     p.add_argument("--expect", type=int, default=None, metavar="N", help="wait for N agents before judging")
     p.add_argument("--lease-ms", type=int, default=zconfig.DEFAULT_LEASE_MS,
-                   help="Zenoh link lease of the observer's session (as the team's: a saturated host misses short ones)")
+                   help="Zenoh link lease of the observer's session "
+                        "(as the team's: a saturated host misses short ones)")
     add_observe_options(p)
     p.set_defaults(func=run)
 

@@ -37,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     make = scen.add_parser("make", help="generate a seeded scenario")
     make.add_argument("kind", choices=["paper-ring", "grid", "random-geometric"], help="the generator")
-    make.add_argument("--agents", type=int, default=5, help="number of agents (grid: width×height from --width/--height)")
+    make.add_argument("--agents", type=int, default=5,
+                      help="number of agents (grid: width×height from --width/--height)")
     make.add_argument("--width", type=int, default=None, help="grid width (default: √agents rounded)")
     make.add_argument("--height", type=int, default=None, help="grid height (default: agents / width)")
     make.add_argument("--radius", type=float, default=None, help="random-geometric connection radius, metres")
@@ -76,8 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _make(args: argparse.Namespace) -> int:
-    common = dict(seed=args.seed, noise_t=args.noise_t, noise_r_deg=args.noise_r,
-                  dimension=args.dimension, spread_deg=args.spread)
+    common = {"seed": args.seed, "noise_t": args.noise_t, "noise_r_deg": args.noise_r,
+              "dimension": args.dimension, "spread_deg": args.spread}
     if args.kind == "paper-ring":
         scenario = generators.paper_ring(args.agents, **common)
     elif args.kind == "grid":
@@ -120,6 +121,9 @@ def _perturb(args: argparse.Namespace) -> int:
         write_g2o(args.out, noisy)
     except OSError as exc:
         raise SwarmposeError(f"cannot write {args.out}: {exc.strerror}") from None
+    # perturb chains a VERTEX guess along the new measurements
+    assert noisy.initial_t is not None and noisy.initial_R is not None
     guess = sesync_cost(noisy, noisy.initial_t, noisy.initial_R).total
-    print(f"wrote {args.out}: {noisy.m} measurements of {args.file} with noise {what}; f at the chained guess {guess:.6g}")
+    print(f"wrote {args.out}: {noisy.m} measurements of {args.file} with noise {what}; "
+          f"f at the chained guess {guess:.6g}")
     return 0

@@ -14,7 +14,7 @@ from typing import Any
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.runtime.flags import add_flags, from_namespace
 from swarmpose.tools.simulation import SimulateOptions, simulate
-from swarmpose.tools.simulation.consensus import AsyncOptions
+from swarmpose.tools.simulation.events import AsyncOptions
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -10,18 +10,20 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.problem.graph import PoseGraph
 from swarmpose.pgo.cost import FULL, ISOTROPIC
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import INITS, METHODS, Solution, solve
 from swarmpose.pgo.ps import COST_THRESHOLD
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.pgo.structure import structural_parameter
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.tum import write_tum
 
@@ -49,13 +51,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("file", help="g2o file (EDGE_SE3:QUAT or EDGE_SE2)")
     p.add_argument("--method", choices=METHODS, default="rs+ps", help="what to run (default: rs+ps)")
-    p.add_argument("--init", choices=INITS, default="chordal", help="start of RS/PS: chordal, or the file's VERTEX lines")
+    p.add_argument("--init", choices=INITS, default="chordal",
+                   help="start of RS/PS: chordal, or the file's VERTEX lines")
     p.add_argument(
         "--information", choices=(ISOTROPIC, FULL), default=ISOTROPIC,
         help="isotropic: SE-Sync scalar weights, minimises f (default); full: the 6×6/3×3 information (Appendix A)",
     )
     p.add_argument("--out", metavar="SOL.g2o", help="write the solution: VERTEX lines and the original edges")
-    p.add_argument("--tum", metavar="TRAJ.txt", help="write the solution as a TUM trajectory (index tx ty tz qx qy qz qw)")
+    p.add_argument("--tum", metavar="TRAJ.txt",
+                   help="write the solution as a TUM trajectory (index tx ty tz qx qy qz qw)")
     p.add_argument("--json", metavar="PATH", help="write the report as JSON")
     p.add_argument(
         "--structure", nargs="?", const="equal", choices=("equal", "weighted"),
@@ -66,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cost-threshold", type=_non_negative, default=COST_THRESHOLD, help="cost_th of PS (1e-7)")
     p.add_argument(
         "--lever", choices=(LEVER_ESTIMATE, LEVER_MEASUREMENT), default=LEVER_ESTIMATE,
-        help="PS linearisation of the translation term: estimate (of eq. 10, default) or measurement (eq. 52 as printed)",
+        help="PS linearisation of the translation term: estimate (of eq. 10, default) "
+             "or measurement (eq. 52 as printed)",
     )
     p.set_defaults(func=run)
 
@@ -95,7 +100,7 @@ def report(graph: PoseGraph, solution: Solution, source: str, read_s: float) -> 
     return out
 
 
-def _write(path: str, writer, *args) -> None:
+def _write(path: str, writer: Callable[..., object], *args: Any) -> None:
     try:
         writer(path, *args)
     except OSError as exc:

@@ -77,15 +77,18 @@ def _san(names: list[str]) -> x509.SubjectAlternativeName:
     return x509.SubjectAlternativeName(entries)
 
 
-def _builder(subject: x509.Name, issuer: x509.Name, public_key, days: int) -> x509.CertificateBuilder:
-    now = dt.datetime.now(dt.timezone.utc)
+def _builder(subject: x509.Name, issuer: x509.Name, public_key: ec.EllipticCurvePublicKey,
+             days: int) -> x509.CertificateBuilder:
+    now = dt.datetime.now(dt.UTC)
     return (x509.CertificateBuilder().subject_name(subject).issuer_name(issuer).public_key(public_key)
             .serial_number(x509.random_serial_number())
             .not_valid_before(now - dt.timedelta(minutes=5)).not_valid_after(now + dt.timedelta(days=days)))
 
 
-def _leaf(ca_key: ec.EllipticCurvePrivateKey, ca_cert: x509.Certificate, common_name: str,
-          usages: list[x509.ObjectIdentifier], san: list[str], days: int) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
+def _leaf(
+    ca_key: ec.EllipticCurvePrivateKey, ca_cert: x509.Certificate, common_name: str,
+    usages: list[x509.ObjectIdentifier], san: list[str], days: int,
+) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     key = ec.generate_private_key(ec.SECP256R1())
     builder = (_builder(_name(common_name), ca_cert.subject, key.public_key(), days)
                .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
@@ -114,7 +117,8 @@ def make_pki(out: str | Path, routers: dict[str, list[str]], clients: list[str],
         _check_label(label, "certificate")
     clash = set(routers) & set(clients)
     if clash or "ca" in routers or "ca" in clients:
-        raise SwarmposeError(f"certificate names must be distinct and not 'ca': {sorted(clash | {'ca'} & {*routers, *clients})}")
+        taken = sorted(clash | {"ca"} & {*routers, *clients})
+        raise SwarmposeError(f"certificate names must be distinct and not 'ca': {taken}")
     directory = Path(out)
     try:
         directory.mkdir(parents=True, exist_ok=True)

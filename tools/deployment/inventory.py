@@ -39,8 +39,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarmpose.errors import SwarmposeError
 from swarmpose.consensus.options import MODES
+from swarmpose.errors import SwarmposeError
 from swarmpose.families import FAMILIES
 from swarmpose.gauss_newton.options import METHODS
 

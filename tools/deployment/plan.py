@@ -37,8 +37,8 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.security import Roles, team_policy
 from swarmpose.tools.deployment.certs import Pki, make_pki
-from swarmpose.tools.scenarios.split import split_scenario
 from swarmpose.tools.deployment.inventory import Host, Inventory
+from swarmpose.tools.scenarios.split import split_scenario
 
 PLAN_FORMAT = "swarmpose-plan/1"
 
@@ -85,7 +85,8 @@ def _dumps(value: Any, depth: int = 0) -> str:
     """JSON indented by structure, with lists of plain values kept on one line (readable ACLs)."""
     pad, end = "  " * (depth + 1), "  " * depth
     if isinstance(value, dict) and value:
-        return "{\n" + ",\n".join(f"{pad}{json.dumps(k)}: {_dumps(v, depth + 1)}" for k, v in value.items()) + f"\n{end}}}"
+        items = ",\n".join(f"{pad}{json.dumps(k)}: {_dumps(v, depth + 1)}" for k, v in value.items())
+        return "{\n" + items + f"\n{end}}}"
     if isinstance(value, list) and any(isinstance(v, (dict, list)) for v in value):
         return "[\n" + ",\n".join(f"{pad}{_dumps(v, depth + 1)}" for v in value) + f"\n{end}]"
     return json.dumps(value)
@@ -205,7 +206,8 @@ def _unit(description: str, inv: Inventory, argv: list[str], after: list[str]) -
     )
 
 
-def _write_commands(directory: Path, what: str, background: list[list[str]], foreground: list[str] | None = None) -> None:
+def _write_commands(directory: Path, what: str, background: list[list[str]],
+                    foreground: list[str] | None = None) -> None:
     """``commands.sh`` (executable) in ``directory``: starts ``background`` (a pause after each),
     then ``foreground``."""
     body = "".join(f"{shlex.join(argv)} &\nsleep 2\n" for argv in background)
@@ -230,7 +232,8 @@ def _readme(inv: Inventory, host: Host, inbound: list[str]) -> str:
     return (
         f"Host {host.name} ({host.address}) of namespace {inv.namespace!r}: a router and agents {host.agents}.\n\n"
         f"Install (as root on {host.name}):\n"
-        f"  copy this directory to {inv.install_dir} (e.g. rsync -a {host.name}/ root@{host.address}:{inv.install_dir}/)\n"
+        f"  copy this directory to {inv.install_dir} "
+        f"(e.g. rsync -a {host.name}/ root@{host.address}:{inv.install_dir}/)\n"
         f"  useradd --system swarmpose; chown -R swarmpose: {inv.install_dir}\n"
         f"  cp {inv.install_dir}/systemd/*.service /etc/systemd/system/ && systemctl daemon-reload\n"
         f"  systemctl enable --now {units}\n"

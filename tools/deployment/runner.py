@@ -18,8 +18,8 @@ from typing import Any
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
-from swarmpose.tools.deployment.plan import write_plan
 from swarmpose.tools.deployment.inventory import Host, Inventory, SecuritySpec
+from swarmpose.tools.deployment.plan import write_plan
 from swarmpose.tools.launch.processes import ENTRY_POINTS, Child, ProcessGroup, cli_command, free_port
 
 
@@ -27,9 +27,9 @@ def write_loopback_plan(scenario: Scenario, out: str | Path, security: SecurityS
                         mode: str = "pose", rate: float = 100.0) -> dict[str, Any]:
     """A one-host plan on 127.0.0.1 (a free port, bound to loopback only) with an observer."""
     host = Host(name="local", address="127.0.0.1", listen="127.0.0.1", agents=scenario.agents(), links=[])
-    inventory = Inventory(path="<loopback>", namespace=namespace, port=free_port(), install_dir=str((Path(out) / host.name).resolve()),
-                          swarmpose="swarmpose", security=security, mode=mode, rate=rate, hosts=[host],
-                          observer_router="local")
+    inventory = Inventory(path="<loopback>", namespace=namespace, port=free_port(),
+                          install_dir=str((Path(out) / host.name).resolve()), swarmpose="swarmpose",
+                          security=security, mode=mode, rate=rate, hosts=[host], observer_router="local")
     return write_plan(inventory, scenario, out)
 
 

@@ -25,7 +25,7 @@ def _angles(R: np.ndarray) -> np.ndarray:
 
 
 def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray, Rh: np.ndarray, edges: np.ndarray,
-                        measurements: PoseGraph | None = None) -> dict[str, object]:
+                        measurements: PoseGraph | None = None) -> dict[str, Any]:
     """Error of an estimate ``(t, Rh)`` to the ground truth, frame-free.
 
     The estimate lives in an arbitrary frame, so it is first moved by the rigid transform
@@ -47,7 +47,7 @@ def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray,
     true_t = np.einsum("kba,kb->ka", Rt[a], tt[b] - tt[a])
     rel_rot = np.degrees(_angles(T(true_rel, -1, -2) @ T(Rh[a], -1, -2) @ Rh[b]))
     rel_t = np.linalg.norm(np.einsum("kba,kb->ka", Rh[a], t[b] - t[a]) - true_t, axis=1)
-    out: dict[str, object] = {
+    out: dict[str, Any] = {
         "rotation_deg": _stats(rot),
         "translation_m": _stats(trans),
         "relative_rotation_deg": _stats(rel_rot),
@@ -67,7 +67,7 @@ def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray,
 
 
 
-def unless_diverged(errors: Callable[[], dict[str, object] | None]) -> dict[str, object] | None:
+def unless_diverged(errors: Callable[[], dict[str, Any] | None]) -> dict[str, Any] | None:
     """``errors()``, or None when a diverged team's estimates — finite, so the wire admitted them,
     but up to ~1e308 — overflow the alignment (its SVD does not converge on infinities): the
     observer must still write its report."""
@@ -78,7 +78,7 @@ def unless_diverged(errors: Callable[[], dict[str, object] | None]) -> dict[str,
             return None
 
 
-def team_error_to_truth(judge: Judge, estimates: Mapping[int, Any]) -> dict[str, object] | None:
+def team_error_to_truth(judge: Judge, estimates: Mapping[int, Any]) -> dict[str, Any] | None:
     """Frame-free error of a team's estimates to the truth its judge knows (None without one, or
     when a diverged team's estimates overflow the alignment)."""
     truth = judge.truth()
@@ -86,7 +86,7 @@ def team_error_to_truth(judge: Judge, estimates: Mapping[int, Any]) -> dict[str,
         return None
     truth_t, truth_R, edges = truth
 
-    def errors() -> dict[str, object]:
+    def errors() -> dict[str, Any]:
         t, R = judge.poses(estimates)
         return pose_error_to_truth(truth_t, truth_R, t, R, edges, judge.graph)
 

@@ -14,12 +14,13 @@ and ``κ = I_θθ``.  The cost is then ``Σ κ‖R_j − R_i R̃_ij‖²_F + τ�
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from swarmpose.errors import GeometryError, InputError
 from swarmpose.geometry import so2, so3
-from swarmpose.errors import InputError
 from swarmpose.problem.graph import PoseGraph
 
 VERTEX3, EDGE3, VERTEX2, EDGE2, FIX = "VERTEX_SE3:QUAT", "EDGE_SE3:QUAT", "VERTEX_SE2", "EDGE_SE2", "FIX"
@@ -30,9 +31,10 @@ _TRIU3 = np.triu_indices(3)
 # Names of the fields after the tag, numbered from 1 in error messages (as in "has N fields").
 FIELD_NAMES = {
     VERTEX3: ["id", "x", "y", "z", "qx", "qy", "qz", "qw"],
-    EDGE3: ["i", "j", "x", "y", "z", "qx", "qy", "qz", "qw"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU6)],
+    EDGE3: ["i", "j", "x", "y", "z", "qx", "qy", "qz", "qw"]
+    + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU6, strict=True)],
     VERTEX2: ["id", "x", "y", "theta"],
-    EDGE2: ["i", "j", "dx", "dy", "dtheta"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU3)],
+    EDGE2: ["i", "j", "dx", "dy", "dtheta"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU3, strict=True)],
 }
 
 
@@ -41,18 +43,19 @@ def _parse_block(path: str, linenos: list[int], rows: list[list[str]], tag: str)
     try:
         values = np.array(rows, dtype=np.float64)
     except ValueError:
-        for lineno, row in zip(linenos, rows):
+        for lineno, row in zip(linenos, rows, strict=True):
             for field_index, token in enumerate(row):
                 try:
                     float(token)
                 except ValueError:
-                    raise InputError(path, lineno, f"{tag} field {_field(tag, field_index)} is not a number: {token!r}") from None
+                    raise InputError(path, lineno,
+                                     f"{tag} field {_field(tag, field_index)} is not a number: {token!r}") from None
         raise  # pragma: no cover - np.array failed although every token parses
     bad = ~np.isfinite(values)
     if bad.any():
-        row = int(np.flatnonzero(bad.any(axis=1))[0])
-        col = int(np.flatnonzero(bad[row])[0])
-        raise InputError(path, linenos[row], f"{tag} field {_field(tag, col)} is not finite: {rows[row][col]!r}")
+        first = int(np.flatnonzero(bad.any(axis=1))[0])
+        col = int(np.flatnonzero(bad[first])[0])
+        raise InputError(path, linenos[first], f"{tag} field {_field(tag, col)} is not finite: {rows[first][col]!r}")
     return values
 
 
@@ -85,20 +88,31 @@ def _check_positive_definite(path: str, linenos: list[int], info: np.ndarray, ta
     bad = eig[:, 0] <= 0.0
     if bad.any():
         k = int(np.flatnonzero(bad)[0])
-        raise InputError(path, linenos[k], f"{tag} information matrix is not positive definite (smallest eigenvalue {eig[k, 0]:.3g})")
+        raise InputError(path, linenos[k], f"{tag} information matrix is not positive definite "
+                                           f"(smallest eigenvalue {eig[k, 0]:.3g})")
 
 
-def read_g2o(path: str | Path) -> PoseGraph:
-    """Read a g2o file into a :class:`PoseGraph` (poses renumbered ``0..n-1`` in id order)."""
-    path = str(path)
+@dataclass
+class _Tagged:
+    """The lines of one tag: their numbers and their fields after the tag."""
+
+    linenos: list[int] = field(default_factory=list)
+    rows: list[list[str]] = field(default_factory=list)
+
+
+def _read_text(path: str) -> str:
     try:
-        text = Path(path).read_text()
+        return Path(path).read_text()
     except OSError as exc:
         raise InputError(path, None, f"cannot read: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise InputError(path, None, "not a text file") from None
-    groups: dict[str, tuple[list[int], list[list[str]]]] = {t: ([], []) for t in FIELDS}
-    fixed_tokens: list[tuple[int, list[str]]] = []
+
+
+def _scan(path: str, text: str) -> tuple[dict[str, _Tagged], list[tuple[int, list[str]]], int]:
+    """Every line grouped by tag (field counts and dimension checked), the FIX lines, the dimension."""
+    groups = {tag: _Tagged() for tag in FIELDS}
+    fixed: list[tuple[int, list[str]]] = []
     dimension: int | None = None
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.split("#", 1)[0].strip()
@@ -109,7 +123,7 @@ def read_g2o(path: str | Path) -> PoseGraph:
         if tag == FIX:
             if len(tokens) < 2:
                 raise InputError(path, lineno, "FIX needs at least one vertex id")
-            fixed_tokens.append((lineno, tokens[1:]))
+            fixed.append((lineno, tokens[1:]))
             continue
         if tag not in FIELDS:
             raise InputError(path, lineno, f"unknown tag {tag!r} (supported: {', '.join(FIELDS)}, FIX)")
@@ -119,106 +133,121 @@ def read_g2o(path: str | Path) -> PoseGraph:
             dimension = DIMENSION[tag]
         elif DIMENSION[tag] != dimension:
             raise InputError(path, lineno, f"{tag} mixes {DIMENSION[tag]}-D with {dimension}-D lines")
-        groups[tag][0].append(lineno)
-        groups[tag][1].append(tokens[1:])
+        groups[tag].linenos.append(lineno)
+        groups[tag].rows.append(tokens[1:])
     if dimension is None:
         raise InputError(path, None, "no VERTEX or EDGE lines")
-    vtag, etag = (VERTEX3, EDGE3) if dimension == 3 else (VERTEX2, EDGE2)
-    v_lines, v_rows = groups[vtag]
-    e_lines, e_rows = groups[etag]
-    if not e_rows:
-        raise InputError(path, None, f"no {etag} lines")
+    return groups, fixed, dimension
 
-    edges = _parse_block(path, e_lines, e_rows, etag)
-    ei = _integer_ids(path, e_lines, edges[:, 0:2], etag, "vertex id")
-    loops = ei[:, 0] == ei[:, 1]
+
+def _edge_ends(path: str, edges: _Tagged, values: np.ndarray, tag: str) -> np.ndarray:
+    """``(m, 2)`` vertex ids of the edges (non-negative integers, no self-loop)."""
+    ends = _integer_ids(path, edges.linenos, values[:, 0:2], tag, "vertex id")
+    loops = ends[:, 0] == ends[:, 1]
     if loops.any():
         k = int(np.flatnonzero(loops)[0])
-        raise InputError(path, e_lines[k], f"{etag} is a self-loop on vertex {ei[k, 0]}")
+        raise InputError(path, edges.linenos[k], f"{tag} is a self-loop on vertex {ends[k, 0]}")
+    return ends
 
-    vertex_ids = np.zeros(0, dtype=np.int64)
-    vertices = np.zeros((0, FIELDS[vtag] - 1))
-    if v_rows:
-        vertices = _parse_block(path, v_lines, v_rows, vtag)
-        vertex_ids = _integer_ids(path, v_lines, vertices[:, 0], vtag, "id")
-        order = np.argsort(vertex_ids, kind="stable")
-        dup = np.flatnonzero(np.diff(vertex_ids[order]) == 0)
-        if dup.size:
-            first = order[dup[0] + 1]
-            raise InputError(path, v_lines[first], f"duplicate vertex id {vertex_ids[first]}")
-        known = np.isin(ei, vertex_ids)
-        if not known.all():
-            k = int(np.flatnonzero(~known.all(axis=1))[0])
-            missing = ei[k][~known[k]][0]
-            raise InputError(path, e_lines[k], f"{etag} refers to undeclared vertex {missing}")
-        ids = np.sort(vertex_ids)
-    else:
-        ids = np.unique(ei)
-    index = {int(v): k for k, v in enumerate(ids)}
-    i = np.searchsorted(ids, ei[:, 0])
-    j = np.searchsorted(ids, ei[:, 1])
 
+def _vertex_ids(path: str, vertices: _Tagged, values: np.ndarray, tag: str, etag: str, edges: _Tagged,
+                ends: np.ndarray) -> np.ndarray:
+    """The declared vertex ids (distinct), every edge end among them."""
+    vertex_ids = _integer_ids(path, vertices.linenos, values[:, 0], tag, "id")
+    order = np.argsort(vertex_ids, kind="stable")
+    dup = np.flatnonzero(np.diff(vertex_ids[order]) == 0)
+    if dup.size:
+        first = order[dup[0] + 1]
+        raise InputError(path, vertices.linenos[first], f"duplicate vertex id {vertex_ids[first]}")
+    known = np.isin(ends, vertex_ids)
+    if not known.all():
+        k = int(np.flatnonzero(~known.all(axis=1))[0])
+        missing = ends[k][~known[k]][0]
+        raise InputError(path, edges.linenos[k], f"{etag} refers to undeclared vertex {missing}")
+    return vertex_ids
+
+
+def _rotations(path: str, linenos: list[int], quaternions: np.ndarray, tag: str) -> np.ndarray:
+    """Rotations of g2o quaternions; a (near) zero one names its line."""
+    try:
+        return so3.from_quaternion(quaternions)
+    except GeometryError:
+        k = int(np.flatnonzero(np.linalg.norm(quaternions, axis=1) < so3.MIN_QUATERNION_NORM)[0])
+        raise InputError(path, linenos[k], f"{tag} quaternion has (near) zero norm") from None
+
+
+def _measurements(path: str, edges: _Tagged, values: np.ndarray, dimension: int,
+                  tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``t``, ``R``, the information matrices and the SE-Sync weights ``kappa``, ``tau`` of the edges."""
     if dimension == 3:
-        t = edges[:, 2:5]
-        try:
-            R = so3.from_quaternion(edges[:, 5:9])
-        except Exception:
-            k = int(np.flatnonzero(np.linalg.norm(edges[:, 5:9], axis=1) < so3.MIN_QUATERNION_NORM)[0])
-            raise InputError(path, e_lines[k], f"{etag} quaternion has (near) zero norm") from None
-        info = _unpack_information(edges[:, 9:30], 6)
-        _check_positive_definite(path, e_lines, info, etag)
+        t = values[:, 2:5]
+        R = _rotations(path, edges.linenos, values[:, 5:9], tag)
+        info = _unpack_information(values[:, 9:30], 6)
+        _check_positive_definite(path, edges.linenos, info, tag)
         tau = 3.0 / np.trace(np.linalg.inv(info[:, :3, :3]), axis1=1, axis2=2)
         kappa = 3.0 / (2.0 * np.trace(np.linalg.inv(info[:, 3:, 3:]), axis1=1, axis2=2))
     else:
-        t = edges[:, 2:4]
-        R = so2.exp(edges[:, 4])
-        info = _unpack_information(edges[:, 5:11], 3)
-        _check_positive_definite(path, e_lines, info, etag)
+        t = values[:, 2:4]
+        R = so2.exp(values[:, 4])
+        info = _unpack_information(values[:, 5:11], 3)
+        _check_positive_definite(path, edges.linenos, info, tag)
         tau = 2.0 / np.trace(np.linalg.inv(info[:, :2, :2]), axis1=1, axis2=2)
         kappa = info[:, 2, 2].copy()
+    return np.ascontiguousarray(t), R, info, kappa, tau
 
-    rotation_source = edges[:, 5:9].copy() if dimension == 3 else edges[:, 4].copy()
-    initial_t = initial_R = initial_source = None
-    if v_rows:
-        order = np.argsort(vertex_ids)
-        vs = vertices[order]
-        if dimension == 3:
-            initial_t = vs[:, 1:4]
-            try:
-                initial_R = so3.from_quaternion(vs[:, 4:8])
-            except Exception:
-                k = int(order[np.flatnonzero(np.linalg.norm(vs[:, 4:8], axis=1) < so3.MIN_QUATERNION_NORM)[0]])
-                raise InputError(path, v_lines[k], f"{vtag} quaternion has (near) zero norm") from None
-            initial_source = vs[:, 4:8].copy()
-        else:
-            initial_t = vs[:, 1:3]
-            initial_R = so2.exp(vs[:, 3])
-            initial_source = vs[:, 3].copy()
 
+def _initial_poses(path: str, vertices: _Tagged, values: np.ndarray, vertex_ids: np.ndarray, dimension: int,
+                   tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The VERTEX guess in id order: ``t``, ``R`` and the rotations as written (quaternions / yaws)."""
+    order = np.argsort(vertex_ids)
+    vs = values[order]
+    if dimension == 3:
+        linenos = [vertices.linenos[k] for k in order]
+        return vs[:, 1:4], _rotations(path, linenos, vs[:, 4:8], tag), vs[:, 4:8].copy()
+    return vs[:, 1:3], so2.exp(vs[:, 3]), vs[:, 3].copy()
+
+
+def _fixed(path: str, fixed_lines: list[tuple[int, list[str]]], index: dict[int, int]) -> tuple[int, ...]:
+    """Pose indices of the FIX lines' vertex ids."""
     fixed: list[int] = []
-    for lineno, tokens in fixed_tokens:
+    for lineno, tokens in fixed_lines:
         for token in tokens:
             if not token.isdigit():
                 raise InputError(path, lineno, f"FIX vertex id is not a non-negative integer: {token!r}")
             if int(token) not in index:
                 raise InputError(path, lineno, f"FIX refers to unknown vertex {token}")
             fixed.append(index[int(token)])
+    return tuple(sorted(set(fixed)))
 
+
+def read_g2o(path: str | Path) -> PoseGraph:
+    """Read a g2o file into a :class:`PoseGraph` (poses renumbered ``0..n-1`` in id order)."""
+    path = str(path)
+    groups, fixed_lines, dimension = _scan(path, _read_text(path))
+    vtag, etag = (VERTEX3, EDGE3) if dimension == 3 else (VERTEX2, EDGE2)
+    vertices, edges = groups[vtag], groups[etag]
+    if not edges.rows:
+        raise InputError(path, None, f"no {etag} lines")
+    edge_values = _parse_block(path, edges.linenos, edges.rows, etag)
+    ends = _edge_ends(path, edges, edge_values, etag)
+    vertex_values = vertex_ids = None
+    if vertices.rows:
+        vertex_values = _parse_block(path, vertices.linenos, vertices.rows, vtag)
+        vertex_ids = _vertex_ids(path, vertices, vertex_values, vtag, etag, edges, ends)
+        ids = np.sort(vertex_ids)
+    else:
+        ids = np.unique(ends)
+    t, R, info, kappa, tau = _measurements(path, edges, edge_values, dimension, etag)
+    initial_t = initial_R = initial_source = None
+    if vertex_values is not None and vertex_ids is not None:
+        initial_t, initial_R, initial_source = _initial_poses(path, vertices, vertex_values, vertex_ids, dimension,
+                                                               vtag)
+    index = {int(v): k for k, v in enumerate(ids)}
     return PoseGraph(
-        dimension=dimension,
-        n=len(ids),
-        i=i,
-        j=j,
-        t=np.ascontiguousarray(t),
-        R=R,
-        kappa=kappa,
-        tau=tau,
-        information=info,
-        initial_t=initial_t,
-        initial_R=initial_R,
-        fixed=tuple(sorted(set(fixed))),
-        ids=None if np.array_equal(ids, np.arange(len(ids))) else ids,
-        rotation_source=rotation_source,
+        dimension=dimension, n=len(ids), i=np.searchsorted(ids, ends[:, 0]), j=np.searchsorted(ids, ends[:, 1]),
+        t=t, R=R, kappa=kappa, tau=tau, information=info, initial_t=initial_t, initial_R=initial_R,
+        fixed=_fixed(path, fixed_lines, index), ids=None if np.array_equal(ids, np.arange(len(ids))) else ids,
+        rotation_source=edge_values[:, 5:9].copy() if dimension == 3 else edge_values[:, 4].copy(),
         initial_rotation_source=initial_source,
     )
 

@@ -16,12 +16,18 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from types import FrameType
+from typing import Any, Self
 
 from swarmpose.errors import SwarmposeError
 
 GRACE_S = 2.0
+
+# What signal.signal takes and returns.
+_Handler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -67,20 +73,20 @@ class ProcessGroup:
         self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="swarmpose-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.children: dict[str, Child] = {}
-        self._previous_handlers: dict[int, object] = {}
+        self._previous_handlers: dict[int, _Handler] = {}
 
-    def __enter__(self) -> "ProcessGroup":
+    def __enter__(self) -> Self:
         for sig in (signal.SIGTERM, signal.SIGHUP):
             self._previous_handlers[sig] = signal.signal(sig, self._raise_interrupt)
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop_all()
         for sig, handler in self._previous_handlers.items():
             signal.signal(sig, handler)
 
     @staticmethod
-    def _raise_interrupt(signum, frame) -> None:
+    def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
     def start(self, name: str, args: list[str]) -> Child:

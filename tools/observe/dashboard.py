@@ -10,8 +10,9 @@ summary line for the rest, and a footer with the consistency diagnosis.
 from __future__ import annotations
 
 import math
+from types import TracebackType
 
-from rich.console import Console, Group
+from rich.console import Console, Group, JustifyMethod
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
@@ -45,8 +46,11 @@ def render(snap: Snapshot, max_rows: int = ROWS_FIT_24) -> Group:
         f"t={snap.elapsed_s:6.1f}s  ", ("dist ", "bold"), f"{dist} ", (sparkline(snap.history), "magenta"),
     )
     table = Table(expand=False, pad_edge=False, box=None, header_style="bold")
-    for name, justify in (("id", "right"), ("alive", "center"), ("iter", "right"), ("Hz", "right"),
-                          ("seen ms", "right"), ("‖t̂‖", "right"), ("‖x̂‖", "right"), ("dist", "right")):
+    columns: tuple[tuple[str, JustifyMethod], ...] = (
+        ("id", "right"), ("alive", "center"), ("iter", "right"), ("Hz", "right"),
+        ("seen ms", "right"), ("‖t̂‖", "right"), ("‖x̂‖", "right"), ("dist", "right"),
+    )
+    for name, justify in columns:
         table.add_column(name, justify=justify)
     rows = sorted(snap.rows, key=lambda r: (r.alive, -(r.distance if r.distance is not None else math.inf)))
     shown = rows[:max_rows] if len(rows) > max_rows else sorted(rows, key=lambda r: r.id)
@@ -62,7 +66,10 @@ def render(snap: Snapshot, max_rows: int = ROWS_FIT_24) -> Group:
         worst = max((r.distance for r in rest if r.distance is not None), default=None)
         parts.append(Text(f"… {len(rest)} more agents ({sum(r.alive for r in rest)} alive), worst dist {_fmt(worst)}",
                           style="dim"))
-    footer_style = {"converged": "bold green", "inconsistent": "bold red", "timeout": "bold yellow"}.get(snap.verdict, "")
+    footer_styles: dict[str | None, str] = {
+        "converged": "bold green", "inconsistent": "bold red", "timeout": "bold yellow",
+    }
+    footer_style = footer_styles.get(snap.verdict, "")
     parts.append(Text(snap.diagnosis, style=footer_style))
     for event in snap.events[-2:]:
         parts.append(Text(event, style="dim"))
@@ -82,12 +89,13 @@ class Dashboard:
     def __init__(self) -> None:
         self._live = Live(auto_refresh=False, screen=False, transient=False)
 
-    def __enter__(self) -> "Dashboard":
+    def __enter__(self) -> Dashboard:
         self._live.__enter__()
         return self
 
-    def __exit__(self, *exc) -> None:
-        self._live.__exit__(*exc)
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 traceback: TracebackType | None) -> None:
+        self._live.__exit__(exc_type, exc, traceback)
 
     def update(self, snap: Snapshot) -> None:
         self._live.update(render(snap), refresh=True)

@@ -227,12 +227,7 @@ class Observer:
         """One line for the dashboard footer and the report."""
         if self.judge is None:
             return f"gathering measurements: {len(self.feed.meas)} agents answered"
-        if not self.judge.consistent:
-            v = self.judge.violation or {}
-            return (f"inconsistent measurements (minimal consistency violated: ‖Σδx‖ = "
-                    f"{v.get('minimal_violation_x', 0.0):.3g}, ‖Σδt‖ = {v.get('minimal_violation_t', 0.0):.3g}): "
-                    "no equilibrium, the mean drifts")
-        return f"measurements minimally consistent; Theorem 3 equilibrium known; tol {self.options.tol:g}"
+        return self.judge.diagnosis(self.options.tol)
 
     def _row(self, agent: int, alive: set[int], now: float) -> AgentRow:
         s = self.estimates.get(agent)
@@ -251,8 +246,9 @@ class Observer:
         rows = [self._row(a, alive, now) for a in ids]
         events = [f"{t:7.2f}s {kind} agent {a}" for t, kind, a in self.feed.event_log()]
         total = len(self.judge.agents) if self.judge else max(len(ids), self.options.expected_agents or 0)
-        return Snapshot(namespace=self.options.namespace, total=total, alive=len(alive & set(ids)) if ids else len(alive),
-                        elapsed_s=self.elapsed(), distance=self.distance, history=[h for _, h in self.history[-200:]],
+        return Snapshot(namespace=self.options.namespace, total=total,
+                        alive=len(alive & set(ids)) if ids else len(alive), elapsed_s=self.elapsed(),
+                        distance=self.distance, history=[h for _, h in self.history[-200:]],
                         rows=rows, diagnosis=self.diagnosis(), verdict=self.verdict, events=events)
 
     def report(self) -> dict[str, Any]:
@@ -272,8 +268,12 @@ class Observer:
             "all_alive_s": self.all_alive_s,
             "first_all_alive_s": self.first_all_alive_s,
             "verdict_s": self.verdict_s,
-            "converged_after_all_alive_s": (self.verdict_s - self.all_alive_s
-                                            if self.verdict == "converged" and self.all_alive_s is not None else None),
+            # (a verdict always comes with its verdict_s: _decide sets both)
+            "converged_after_all_alive_s": (
+                self.verdict_s - self.all_alive_s
+                if self.verdict == "converged" and self.verdict_s is not None and self.all_alive_s is not None
+                else None
+            ),
             "iterations": iteration_stats(status),
             "messages": message_totals(status),
             "consistency": judge.violation if judge else None,

@@ -14,12 +14,17 @@ Five-agent paper ring, synchronous Euler steps of the per-agent law, per-agent n
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from swarmpose.tools.scenarios.generators import paper_ring
 from swarmpose.consensus.problem import Problem, build_problem
+from swarmpose.tools.scenarios.generators import paper_ring
 from swarmpose.tools.simulation.consensus import Run, run_sync
+
+if TYPE_CHECKING:  # matplotlib is imported where the figures are drawn
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 DIVERGENCE_TIME = 100.0
 CONVERGENCE_TIME = 12.0
@@ -37,7 +42,7 @@ def _trajectory(problem: Problem, duration: float) -> tuple[np.ndarray, np.ndarr
     return time, np.linalg.norm(T, axis=2), np.linalg.norm(X, axis=2), run
 
 
-def _panel(ax, title: str, ylabel: str, curves: list[tuple[np.ndarray, np.ndarray, str, bool]],
+def _panel(ax: Axes, title: str, ylabel: str, curves: list[tuple[np.ndarray, np.ndarray, str, bool]],
            target: np.ndarray, end: float) -> None:
     colours = [f"C{k}" for k in range(len(target))]
     for time, values, style, stopped in curves:
@@ -56,7 +61,7 @@ def _panel(ax, title: str, ylabel: str, curves: list[tuple[np.ndarray, np.ndarra
     ax.grid(alpha=0.3)
 
 
-def _legends(fig, n: int, styles: list[tuple[str, str]]) -> None:
+def _legends(fig: Figure, n: int, styles: list[tuple[str, str]]) -> None:
     from matplotlib.lines import Line2D
 
     agents = [Line2D([], [], color=f"C{k}", lw=2) for k in range(n)]
@@ -81,7 +86,7 @@ def figures(out: Path, seed: int = 0) -> list[Path]:
     paths = []
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    curves = {}
+    curves: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, str, bool]]] = {}
     for mode in ("translation", "pose"):
         for cons, style in (("broken-edge", "-"), ("raw", ":")):
             time, tn, xn, run = _trajectory(build_problem(scenario, mode, cons), DIVERGENCE_TIME)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarmpose.geometry import pose, rotation, so2, so3
 from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import pose, rotation, so2, so3
 from swarmpose.problem.graph import PoseGraph, components
 from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.formats.g2o import read_g2o
@@ -175,8 +175,8 @@ def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0) -> Scen
     g.check_connected(str(path))
     if agents is not None and not 1 <= agents <= g.n:
         raise SwarmposeError(f"--agents must be in [1, {g.n}], got {agents}")
-    pairs = set(zip(g.i.tolist(), g.j.tolist()))
-    one_way = np.array([(b, a) not in pairs for a, b in zip(g.i.tolist(), g.j.tolist())], dtype=bool)
+    pairs = set(zip(g.i.tolist(), g.j.tolist(), strict=True))
+    one_way = np.array([(b, a) not in pairs for a, b in zip(g.i.tolist(), g.j.tolist(), strict=True)], dtype=bool)
     inv_t, inv_R = pose.inverse(g.t[one_way], g.R[one_way])
     i = np.concatenate([g.i, g.j[one_way]])
     j = np.concatenate([g.j, g.i[one_way]])

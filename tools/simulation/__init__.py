@@ -15,7 +15,8 @@ from swarmpose.consensus.problem import build_problem
 from swarmpose.gauss_newton.options import INITS, METHODS
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.flags import flag
-from swarmpose.tools.simulation.consensus import SCHEDULES, AsyncOptions, run_async, run_sync
+from swarmpose.tools.simulation.consensus import SCHEDULES, run_async, run_sync
+from swarmpose.tools.simulation.events import AsyncOptions
 from swarmpose.tools.simulation.gauss_newton import SCHEDULES as GN_SCHEDULES
 from swarmpose.tools.simulation.reports import consensus_report, gauss_newton_report, two_level_report
 from swarmpose.tools.verdicts import EXIT_CONVERGED, EXIT_INCONSISTENT, EXIT_TIMEOUT, TeamResult

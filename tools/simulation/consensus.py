@@ -7,22 +7,20 @@ Both schedules run the per-agent law of :mod:`swarmpose.consensus.law` on the pe
   agents).  The default path is the vectorised :class:`~swarmpose.consensus.law.StackedMeasurements`
   law, equal to the per-agent one to rounding (tested); ``per_agent=True`` calls
   :func:`swarmpose.consensus.law.step` agent by agent.
-* ``async``: an event simulation in continuous time.  Agent i updates at its own rate
-  ``r_i ~ U[1 − s, 1 + s]`` updates per time unit, each interval jittered by a factor
-  ``U[1 − j, 1 + j]``, so the update order is random; each update uses the latest values
-  it has *received* from its neighbours, and sends its new estimate to each neighbour,
-  a message being dropped with probability p or delivered after a delay ``U[0, 2·delay]``
-  (late messages never overwrite newer ones).  One iteration = one time unit, about one
-  update per agent.
+* ``async``: the event simulation of :mod:`swarmpose.tools.simulation.events` (agent rates,
+  jitter, drops, delays); each update uses the latest values an agent has *received* from its
+  neighbours and sends its new estimate to each (late messages never overwrite newer ones).
+  One iteration = one time unit, about one update per agent.
 
-Convergence is measured against Theorem 3 (:func:`swarmpose.consensus.problem.evaluate`) at every iteration.
+Convergence is measured against Theorem 3 (:func:`swarmpose.consensus.problem.evaluate`) at every
+iteration.
 """
 
 from __future__ import annotations
 
-import heapq
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -33,32 +31,12 @@ from swarmpose.consensus.problem import Evaluation, Problem, evaluate
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.graph import PoseGraph
-from swarmpose.runtime.flags import flag
 from swarmpose.tools.evaluation.truth import pose_error_to_truth
+from swarmpose.tools.simulation.events import DELIVER, AsyncOptions, AsyncSchedule
 
 SCHEDULES = ("sync", "async")
 TWO_PI = 2.0 * np.pi
 CHECK_EVERY_STEP_MAX_N = 200
-ASYNC = "asynchronous schedule"
-
-
-@dataclass(frozen=True)
-class AsyncOptions:
-    """Asynchronous schedule: rate spread s, interval jitter j, drop probability, mean delay (time units)."""
-
-    rate_spread: float = flag(0.2, "--rate-spread", "agent rates uniform in [1-S, 1+S]", metavar="S", group=ASYNC)
-    jitter: float = flag(0.2, "--jitter", "each update interval × U[1-J, 1+J]", metavar="J", group=ASYNC)
-    drop: float = flag(0.0, "--drop", "message drop probability", metavar="P", group=ASYNC)
-    delay: float = flag(0.0, "--delay", "mean message delay, in update periods", metavar="D", group=ASYNC)
-    seed: int = flag(0, "--seed", "seed of the asynchronous schedule", group=ASYNC)
-
-    def check(self) -> None:
-        if not 0.0 <= self.rate_spread < 1.0 or not 0.0 <= self.jitter < 1.0:
-            raise SwarmposeError("rate spread and jitter must be in [0, 1)")
-        if not 0.0 <= self.drop < 1.0:
-            raise SwarmposeError("drop probability must be in [0, 1)")
-        if self.delay < 0.0:
-            raise SwarmposeError("delay must be non-negative")
 
 
 @dataclass
@@ -167,64 +145,60 @@ def run_sync(problem: Problem, eps: float | None = None, steps: int = 10000, tol
 
 def run_async(problem: Problem, eps: float | None = None, steps: int = 10000, tol: float = 1e-9,
               options: AsyncOptions = AsyncOptions(), record: bool = False) -> Run:
-    """Asynchronous event simulation (module docstring) for up to ``steps`` time units."""
+    """Asynchronous event simulation (:mod:`.events`) for up to ``steps`` time units: each update uses
+    the latest values an agent has *received* from its neighbours (late messages never overwrite
+    newer ones) and sends its new estimate to each neighbour."""
     eps = problem.default_step_size() if eps is None else eps
     _check_run(eps, steps, tol)
-    options.check()
     start = time.perf_counter()
-    rng = np.random.default_rng(options.seed)
-    n = problem.n
-    locs = sorted(problem.locals, key=lambda loc: loc.agent)
-    t, x = problem.t0.copy(), problem.x0.copy()
-    # What each agent has received from each neighbour: value and the sender's send time.
-    view_t = [t[loc.neighbours].copy() for loc in locs]
-    view_x = [x[loc.neighbours].copy() for loc in locs]
-    view_stamp = [np.full(loc.degree, -np.inf) for loc in locs]
-    row_of = {(int(j), loc.agent): r for loc in locs for r, j in enumerate(loc.neighbours.tolist())}
-    period = 1.0 / (1.0 + options.rate_spread * rng.uniform(-1.0, 1.0, n))
-    events: list[tuple[float, int, int, int, tuple]] = []
-    seq = 0
-    for i in range(n):
-        events.append((float(rng.uniform(0.0, period[i])), seq, 0, i, ()))
-        seq += 1
-    heapq.heapify(events)
+    team = _AsyncTeam(problem)
+    schedule = AsyncSchedule(options, problem.n)
     rec = _Recorder(problem, tol, False, record)
-    converged, diverged = rec.observe(0, t, x)
+    converged, diverged = rec.observe(0, team.t, team.x)
     k, updates = 0, 0
-
-    def deliver(receiver: int, sender: int, sent: float, ts: np.ndarray, xs: np.ndarray) -> None:
-        r = row_of[(sender, receiver)]
-        if sent > view_stamp[receiver][r]:
-            view_stamp[receiver][r] = sent
-            view_t[receiver][r] = ts
-            view_x[receiver][r] = xs
-
     while not (converged or diverged) and k < steps:
-        now, _, kind, who, payload = heapq.heappop(events)
+        now, kind, who, payload = schedule.pop()
         while now > k + 1 and not (converged or diverged) and k < steps:
             k += 1
-            converged, diverged = rec.observe(k, t, x)
+            converged, diverged = rec.observe(k, team.t, team.x)
         if converged or diverged or k >= steps:
             break
-        if kind == 1:
-            deliver(who, *payload)
+        if kind == DELIVER:
+            team.deliver(who, *payload)
             continue
-        loc = locs[who]
-        t[who], x[who] = step(loc, t[who], x[who], view_t[who], view_x[who], eps, problem.mode, problem.law)
+        team.update(who, eps)
         updates += 1
-        for j in loc.neighbours.tolist():
-            if options.drop > 0.0 and rng.random() < options.drop:
-                continue
-            if options.delay > 0.0:
-                heapq.heappush(events, (now + float(rng.uniform(0.0, 2.0 * options.delay)), seq, 1, j,
-                                        (who, now, t[who].copy(), x[who].copy())))
-                seq += 1
-            else:
-                deliver(j, who, now, t[who].copy(), x[who].copy())
-        gap = period[who] * (1.0 + options.jitter * float(rng.uniform(-1.0, 1.0)))
-        heapq.heappush(events, (now + gap, seq, 0, who, ()))
-        seq += 1
-    return rec.finish("async", eps, t, x, k, updates, converged, diverged, start)
+        for j in team.locals[who].neighbours.tolist():
+            message = (who, now, team.t[who].copy(), team.x[who].copy())
+            if schedule.send(now, j, message):
+                team.deliver(j, *message)
+        schedule.wake_again(now, who)
+    return rec.finish("async", eps, team.t, team.x, k, updates, converged, diverged, start)
+
+
+class _AsyncTeam:
+    """Every agent's estimate and what it has received from each neighbour (value and send time)."""
+
+    def __init__(self, problem: Problem) -> None:
+        self.problem = problem
+        self.locals = sorted(problem.locals, key=lambda loc: loc.agent)
+        self.t, self.x = problem.t0.copy(), problem.x0.copy()
+        self.view_t = [self.t[loc.neighbours].copy() for loc in self.locals]
+        self.view_x = [self.x[loc.neighbours].copy() for loc in self.locals]
+        self.view_stamp = [np.full(loc.degree, -np.inf) for loc in self.locals]
+        self.row_of = {(int(j), loc.agent): r for loc in self.locals for r, j in enumerate(loc.neighbours.tolist())}
+
+    def deliver(self, receiver: int, sender: int, sent: float, ts: np.ndarray, xs: np.ndarray) -> None:
+        r = self.row_of[(sender, receiver)]
+        if sent > self.view_stamp[receiver][r]:
+            self.view_stamp[receiver][r] = sent
+            self.view_t[receiver][r] = ts
+            self.view_x[receiver][r] = xs
+
+    def update(self, agent: int, eps: float) -> None:
+        p, loc = self.problem, self.locals[agent]
+        self.t[agent], self.x[agent] = step(loc, self.t[agent], self.x[agent], self.view_t[agent],
+                                            self.view_x[agent], eps, p.mode, p.law)
 
 
 def _check_run(eps: float, steps: int, tol: float) -> None:
@@ -236,7 +210,8 @@ def _check_run(eps: float, steps: int, tol: float) -> None:
         raise SwarmposeError(f"--tol must be positive, got {tol}")
 
 
-def error_to_truth(problem: Problem, t: np.ndarray, x: np.ndarray, measurements: PoseGraph) -> dict[str, object] | None:
+def error_to_truth(problem: Problem, t: np.ndarray, x: np.ndarray,
+                   measurements: PoseGraph) -> dict[str, Any] | None:
     """:func:`pose_error_to_truth` of a consensus state (axis-angle ``x``); None without truth."""
     if problem.truth_t is None or problem.truth_R is None:
         return None
@@ -257,12 +232,13 @@ def consistency_report(problem: Problem, final: Evaluation) -> dict[str, float |
     return out
 
 
-def drift_report(run: Run) -> dict[str, object] | None:
-    """Predicted drift per iteration (:func:`swarmpose.consensus.equilibrium.drift`) and the measured one; None when consistent."""
+def drift_report(run: Run) -> dict[str, Any] | None:
+    """Predicted drift per iteration (:func:`swarmpose.consensus.equilibrium.drift`) and the measured one;
+    None when consistent."""
     ev = run.final
     if ev.consistent:
         return None
-    out: dict[str, object] = {}
+    out: dict[str, Any] = {}
     measured_t, measured_x = run.measured_drift()
     for key, delta, measured in (("t", ev.delta_t, measured_t), ("x", ev.delta_x, measured_x)):
         if delta is None or is_minimally_consistent(delta):

@@ -12,7 +12,7 @@ classes, exchanging their state messages, under three schedules.
   D⁻¹H) keeps its size for ever, and beyond the quadratic regime the cost can rise; ω = ½ is the
   remedy (``docs/distributed.md``).
 * ``async``: an event simulation in continuous time like the consensus simulator's
-  (:class:`swarmpose.tools.simulation.consensus.AsyncOptions`: agent rates, jitter, message drops and delays): random
+  (:class:`swarmpose.tools.simulation.events.AsyncOptions`: agent rates, jitter, message drops and delays): random
   order, and with delays or drops, stale values.  An agent that wakes up and may not step
   (:meth:`swarmpose.gauss_newton.block.agent.BlockAgent.may_step`: the ordered mode's precedence rule) sends
   its last state again, as the runtime's heartbeat does.
@@ -25,22 +25,21 @@ messages (version 0) are counted too.
 
 from __future__ import annotations
 
-import heapq
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmpose.geometry import rotation
 from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
 from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES
+from swarmpose.geometry import rotation
+from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph, build_local_graph, measurement_graph, owners
-from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.scenario import Scenario
-from swarmpose.tools.simulation.consensus import AsyncOptions
+from swarmpose.tools.simulation.events import DELIVER, AsyncOptions, AsyncSchedule
 
 SCHEDULES = ("gauss-seidel", "jacobi", "async")
 # Relative gap to the centralized optimum that counts as converged.
@@ -141,7 +140,8 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions =
              async_options: AsyncOptions = AsyncOptions()) -> GNRun:
     """Run the team until the relative gap to ``target`` (the centralized optimum) is ≤ ``gap``, or —
     without a target — until every agent is in Gauss–Newton and settled in the same round, or for
-    ``max_rounds`` rounds.  ``options`` are every agent's (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order)."""
+    ``max_rounds`` rounds.  ``options`` are every agent's
+    (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order)."""
     if schedule not in SCHEDULES:
         raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
     if max_rounds < 1:
@@ -183,27 +183,18 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions =
 
 def _run_async(agents: list[BlockAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
                max_rounds: int, options: AsyncOptions, converged: bool) -> tuple[int, int, bool, int]:
-    """The ``async`` schedule; returns (rounds, updates, converged, messages sent)."""
-    rng = np.random.default_rng(options.seed)
-    n = len(agents)
-    period = 1.0 / (1.0 + options.rate_spread * rng.uniform(-1.0, 1.0, n))
-    events: list[tuple[float, int, int, int, PoseState | None]] = []
-    seq = 0
-    for r in range(n):
-        events.append((float(rng.uniform(0.0, period[r])), seq, 0, r, None))
-        seq += 1
-    heapq.heapify(events)
-    last_settled = np.zeros(n, dtype=bool)
+    """The ``async`` schedule (:mod:`.events`); returns (rounds, updates, converged, messages sent)."""
+    schedule = AsyncSchedule(options, len(agents))
+    last_settled = np.zeros(len(agents), dtype=bool)
     k, updates, messages = 0, 0, 0
     while not converged and k < max_rounds:
-        now, _, kind, who, payload = heapq.heappop(events)
+        now, kind, who, payload = schedule.pop()
         while now > k + 1 and not converged and k < max_rounds:
             k += 1
             converged = obs.observe(k, bool(last_settled.all()))
         if converged or k >= max_rounds:
             break
-        if kind == 1:
-            assert payload is not None
+        if kind == DELIVER:
             agents[who].receive(payload)
             continue
         agent = agents[who]
@@ -212,14 +203,7 @@ def _run_async(agents: list[BlockAgent], index: dict[int, int], obs: _Observer, 
             updates += 1
         for b, msg in _outbox(agent, sent, who):  # a new state, or the last one again (a heartbeat)
             messages += 1
-            if options.drop > 0.0 and rng.random() < options.drop:
-                continue
-            if options.delay > 0.0:
-                heapq.heappush(events, (now + float(rng.uniform(0.0, 2.0 * options.delay)), seq, 1, index[b], msg))
-                seq += 1
-            else:
+            if schedule.send(now, index[b], msg):
                 agents[index[b]].receive(msg)
-        gap = period[who] * (1.0 + options.jitter * float(rng.uniform(-1.0, 1.0)))
-        heapq.heappush(events, (now + gap, seq, 0, who, None))
-        seq += 1
+        schedule.wake_again(now, who)
     return k, updates, converged, messages

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -27,8 +28,12 @@ from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.evaluation.truth import pose_error_to_truth
 from swarmpose.tools.simulation.consensus import (
-    AsyncOptions, Run, consistency_report, drift_report, error_to_truth,
+    Run,
+    consistency_report,
+    drift_report,
+    error_to_truth,
 )
+from swarmpose.tools.simulation.events import AsyncOptions
 from swarmpose.tools.simulation.gauss_newton import GAP_TOLERANCE, MAX_ROUNDS, build_team, simulate
 from swarmpose.tools.simulation.two_level import simulate_two_level
 
@@ -38,7 +43,7 @@ SCHEDULE_RELAXATION = {"gauss-seidel": SOR_RELAXATION, "async": RELAXATION, "jac
 HISTORY_SAMPLES = 200
 
 
-def _errors(scenario: Scenario, t: np.ndarray, R: np.ndarray) -> dict[str, object] | None:
+def _errors(scenario: Scenario, t: np.ndarray, R: np.ndarray) -> dict[str, Any] | None:
     """Frame-free errors of poses ``(t, R)`` to the scenario's truth (None without truth)."""
     if scenario.truth_t is None or scenario.truth_R is None:
         return None
@@ -55,8 +60,9 @@ def _history(costs: list[float]) -> dict[str, list]:
 def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init: str = "chordal",
                         max_rounds: int = MAX_ROUNDS, gap: float = GAP_TOLERANCE, relaxation: float | None = None,
                         async_options: AsyncOptions = AsyncOptions()) -> dict[str, Any]:
-    """Simulate the ``gauss-newton`` team of ``scenario`` (:func:`swarmpose.tools.simulation.gauss_newton.simulate`) until
-    its relative gap to the centralized RS+PS cost is ≤ ``gap`` or for ``max_rounds`` rounds.
+    """Simulate the ``gauss-newton`` team of ``scenario``
+    (:func:`swarmpose.tools.simulation.gauss_newton.simulate`) until its relative gap to the
+    centralized RS+PS cost is ≤ ``gap`` or for ``max_rounds`` rounds.
 
     ``relaxation`` (ω) defaults to :data:`SCHEDULE_RELAXATION` of the schedule.  Keys: ``estimator,
     schedule, init, relaxation, converged, rounds, phase_from {phase: first round all agents
@@ -130,7 +136,7 @@ def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP
         "history": {"steps": list(range(len(run.costs))), "cost": run.costs},
         "bytes_per_agent": {"mean": float(run.bytes_sent.mean()), "max": int(run.bytes_sent.max())},
         "messages": run.messages,
-        "cost_increases": int(sum(b > a for a, b in zip(run.costs, run.costs[1:], strict=False))),
+        "cost_increases": int(sum(b > a for a, b in pairwise(run.costs))),
         "seconds": run.seconds,
         "seconds_centralized": central_s,
         "estimates": _estimates(run.t, x),

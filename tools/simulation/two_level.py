@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
 from swarmpose.gauss_newton.two_level.stages import StageMessage, StagePayload, StageRunner
 from swarmpose.pgo.cost import sesync_cost
-from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
 from swarmpose.tools.simulation.gauss_newton import Team
 
 MAX_HOPS = 2_000_000
@@ -28,6 +28,7 @@ def payload_floats(payload: StagePayload | None) -> int:
     if payload is None:
         return 0
     if payload.rows is not None:
+        assert payload.ids is not None  # an exchange payload carries both
         return payload.rows.size + payload.ids.size
     if payload.known is not None:
         return sum(v.size + 1 for v in payload.known.values())

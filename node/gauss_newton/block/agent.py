@@ -58,6 +58,7 @@ from swarmpose.gauss_newton.options import INITS
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES, ROTATION, TRANSLATION
 from swarmpose.geometry.rotation import project
 from swarmpose.problem.local_graph import LocalGraph
+
 # Settling thresholds of the chordal rotation and position sweeps (module docstring).
 ROTATION_TOLERANCE = 1e-4
 TRANSLATION_TOLERANCE = 1e-1
@@ -105,9 +106,9 @@ class ForeignPoses:
         self.t = np.full((q, d), np.nan)
         self.R = np.full((q, d, d), np.nan)
         self.M = np.full((q, d, d), np.nan)
-        self.version = {a: -1 for a in local.neighbours}
-        self.phase = {a: ROTATION for a in local.neighbours}
-        self.settled = {a: False for a in local.neighbours}
+        self.version = dict.fromkeys(local.neighbours, -1)
+        self.phase = dict.fromkeys(local.neighbours, ROTATION)
+        self.settled = dict.fromkeys(local.neighbours, False)
 
     def receive(self, msg: PoseState) -> bool:
         """Store a message unless it is from a non-neighbour, of no known phase, or not newer (by its
@@ -216,7 +217,10 @@ class BlockAgent:
         if self._gn is not None:
             return self._gn.t, self._gn.R
         assert self._init is not None
-        return self._init.t, (self._init.M if self.phase == ROTATION else self._init.R)
+        if self.phase == ROTATION:
+            return self._init.t, self._init.M
+        assert self._init.R is not None  # the translation phase starts with finish_rotations()
+        return self._init.t, self._init.R
 
     def message(self, for_agent: int | None = None) -> PoseState:
         """The state message for neighbour ``for_agent`` (its separator poses), or with ``None`` one

@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.geometry.rotation import project
 from swarmpose.pgo.chordal import positions
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import BlockSystem
-from swarmpose.geometry.rotation import project
+from swarmpose.problem.local_graph import LocalGraph
 
 
 class DistributedChordal:

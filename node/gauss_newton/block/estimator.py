@@ -6,7 +6,14 @@ from collections.abc import Mapping
 from typing import Any
 
 from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
-from swarmpose.gauss_newton.messages import PoseMeasurementSet, decode_pose_measurements, PoseState, decode_pose_state, encode_pose_state, pose_measurements
+from swarmpose.gauss_newton.messages import (
+    PoseMeasurementSet,
+    PoseState,
+    decode_pose_measurements,
+    decode_pose_state,
+    encode_pose_state,
+    pose_measurements,
+)
 from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.runtime.wire import Rejected
 

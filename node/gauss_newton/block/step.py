@@ -39,12 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.cost import ISOTROPIC, sesync_cost
 from swarmpose.pgo.linalg import NotPositiveDefiniteError, SparseCholesky
 from swarmpose.pgo.linearise import BlockSystem, linearise
-from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.ps import MAX_HALVINGS
+from swarmpose.problem.local_graph import LocalGraph
 
 # A block is settled when its accepted step lowered f_A by at most this fraction of f_A.
 SETTLED_DECREASE = 1e-10

@@ -31,20 +31,27 @@ a restarted agent cannot rejoin (the block method can).
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
 
 import numpy as np
 
-from swarmpose.gauss_newton.two_level.stages import Exchange, Gather, StageMessage, StageRunner
 from swarmpose.gauss_newton.block.step import SETTLED_DECREASE
 from swarmpose.gauss_newton.phases import FINISHED, GAUSS_NEWTON, ROTATION, TRANSLATION
-from swarmpose.problem.graph import PoseGraph
-from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.gauss_newton.two_level.pcg import COARSE_FIRST, COARSE_MOST, MODES_MOST, Layout, TeamSolver
+from swarmpose.gauss_newton.two_level.stages import (
+    Exchange,
+    Exchanged,
+    Gather,
+    Gathered,
+    Program,
+    StageMessage,
+    StageRunner,
+)
+from swarmpose.geometry.rotation import project, retract, rotation_dim
 from swarmpose.pgo.cost import ISOTROPIC, sesync_cost
 from swarmpose.pgo.linearise import linearise
-from swarmpose.geometry.rotation import project, retract, rotation_dim
 from swarmpose.pgo.ps import MAX_HALVINGS
-from swarmpose.gauss_newton.two_level.pcg import COARSE_FIRST, COARSE_MOST, MODES_MOST, Layout, TeamSolver
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.local_graph import LocalGraph
 
 MAX_OUTER = 100
 # A Gauss–Newton solve may stop once CG lowers the model by at most this fraction of f per window.
@@ -103,26 +110,26 @@ class TwoLevelAgent:
         return self.t.copy(), self.R.copy()
 
     # -- the program -------------------------------------------------------------------------
-    def _exchange_values(self, *arrays: np.ndarray) -> Generator[Exchange, object, list[np.ndarray]]:
+    def _exchange_values(self, *arrays: np.ndarray) -> Program[list[np.ndarray]]:
         """Send the separator poses' current values; returns the foreign values, same shapes."""
         slots = self._layouts["pose"].separator_slots
         rows = np.concatenate([a[slots].reshape(len(slots), int(np.prod(a.shape[1:]))) for a in arrays], axis=1)
-        received = yield Exchange(rows)
+        received: Exchanged = yield Exchange(rows)
         widths = [int(np.prod(a.shape[1:])) for a in arrays]
         foreign = np.zeros((self.local.q, sum(widths)))
         for slots_b, rows_b in received.values():
             foreign[slots_b] = rows_b
         parts = np.split(foreign, np.cumsum(widths)[:-1], axis=1)
-        return [p.reshape((self.local.q, *a.shape[1:])) for p, a in zip(parts, arrays)]
+        return [p.reshape((self.local.q, *a.shape[1:])) for p, a in zip(parts, arrays, strict=True)]
 
     def _solve(self, solver: TeamSolver, jacobian: np.ndarray, weight: np.ndarray, residual: np.ndarray,
-               absolute: float = 0.0):
+               absolute: float = 0.0) -> Program[np.ndarray]:
         step, iterations = yield from solver.solve(jacobian, weight, residual, absolute)
         self.cg_iterations += iterations
         self.solves.append(iterations)
         return step
 
-    def _program(self, init: str):
+    def _program(self, init: str) -> Program[None]:
         if init == "chordal":
             yield from self._chordal_rotations()
             self.phase = TRANSLATION
@@ -131,7 +138,7 @@ class TwoLevelAgent:
         yield from self._gauss_newton()
         self.phase = FINISHED
 
-    def _chordal_rotations(self):
+    def _chordal_rotations(self) -> Program[None]:
         local, g, d = self.local, self.local.graph, self.local.dimension
         layout = self._layouts["rotation"]
         (M_foreign,) = yield from self._exchange_values(self.R)
@@ -140,13 +147,14 @@ class TwoLevelAgent:
         jacobian = np.concatenate([-Rt, np.broadcast_to(np.eye(d), (g.m, d, d))], axis=2)
         weight = g.kappa[:, None, None] * np.eye(d)
         residual = X[g.j] - Rt @ X[g.i]
-        step = yield from self._solve(TeamSolver(layout, self.team, self._first, self._most), jacobian, weight, residual)
+        solver = TeamSolver(layout, self.team, self._first, self._most)
+        step = yield from self._solve(solver, jacobian, weight, residual)
         X_own = X[: local.k]
         X_own[layout.free] += step.reshape(int(layout.free.sum()), d, d)
         self.R = self.R.copy()
         self.R[layout.free] = project(np.swapaxes(X_own[layout.free], 1, 2))
 
-    def _positions(self):
+    def _positions(self) -> Program[None]:
         g = self.local.graph
         layout = self._layouts["position"]
         t_foreign, R_foreign = yield from self._exchange_values(self.t, self.R)
@@ -154,15 +162,16 @@ class TwoLevelAgent:
         jacobian = np.broadcast_to(np.array([[-1.0, 1.0]]), (g.m, 1, 2))
         weight = g.tau[:, None, None]
         residual = (t_all[g.j] - t_all[g.i] - np.einsum("kab,kb->ka", R_all[g.i], g.t))[:, None, :]
-        step = yield from self._solve(TeamSolver(layout, self.team, self._first, self._most), jacobian, weight, residual)
+        solver = TeamSolver(layout, self.team, self._first, self._most)
+        step = yield from self._solve(solver, jacobian, weight, residual)
         self.t = self.t.copy()
         self.t[layout.free] += step
 
-    def _team_cost(self, t_all: np.ndarray, R_all: np.ndarray):
-        parts = yield Gather(np.array([sesync_cost(self._counted, t_all, R_all).total]), size=lambda a: 1)
+    def _team_cost(self, t_all: np.ndarray, R_all: np.ndarray) -> Program[float]:
+        parts: Gathered = yield Gather(np.array([sesync_cost(self._counted, t_all, R_all).total]), size=lambda a: 1)
         return math.fsum(float(v[0]) for v in parts)
 
-    def _gauss_newton(self):
+    def _gauss_newton(self) -> Program[None]:
         d = self.local.dimension
         layout = self._layouts["pose"]
         solver = TeamSolver(layout, self.team, self._first, self._most)

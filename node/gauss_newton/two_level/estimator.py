@@ -6,7 +6,12 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-from swarmpose.gauss_newton.messages import PoseMeasurementSet, decode_pose_measurements, encode_pose_state, pose_measurements
+from swarmpose.gauss_newton.messages import (
+    PoseMeasurementSet,
+    decode_pose_measurements,
+    encode_pose_state,
+    pose_measurements,
+)
 from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
 from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
 from swarmpose.gauss_newton.two_level.stages import StageMessage

@@ -1,9 +1,10 @@
 """Two-level preconditioned conjugate gradients on the team's normal equations, one block per agent.
 
-Block iterations (``swarmpose.gauss_newton.block.step``, ``swarmpose.gauss_newton.block.chordal``) converge at a rate set by
-λ_min(D⁻¹H), D = blockdiag(H): 1e-7 on parking-garage, so they cannot reach its optimum.  This
-module solves each linear system the team meets — the chordal relaxation, the positions (13) and
-every Gauss–Newton step of PS — with conjugate gradients preconditioned by
+Block iterations (``swarmpose.gauss_newton.block.step``, ``swarmpose.gauss_newton.block.chordal``)
+converge at a rate set by λ_min(D⁻¹H), D = blockdiag(H): 1e-7 on parking-garage, so they cannot
+reach its optimum.  This module solves each linear system the team meets — the chordal
+relaxation, the positions (13) and every Gauss–Newton step of PS — with conjugate gradients
+preconditioned by
 
     M⁻¹ = D⁻¹ + Z E⁻¹ Zᵀ,   E = Zᵀ H Z,
 
@@ -26,7 +27,6 @@ gathered numbers reduced with ``math.fsum`` — exactly rounded, so every agent 
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -35,10 +35,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from swarmpose.gauss_newton.two_level.stages import Exchange, Gather
-from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.gauss_newton.two_level.stages import Exchange, Exchanged, Gather, Gathered, Program
 from swarmpose.pgo.linalg import NotPositiveDefiniteError, SparseCholesky
 from swarmpose.pgo.linearise import BlockSystem
+from swarmpose.problem.local_graph import LocalGraph
 
 # A solve stops when its last CG_WINDOW iterations lowered the quadratic model by at most
 # CG_RELATIVE of what the solve has lowered it so far (or an absolute amount the caller gives).
@@ -57,8 +57,6 @@ MODES_MOST = 80
 DENSE_MODES_LIMIT = 3000
 # Shift of the sparse eigensolver (eigenvalues of (N_A, H_AA) lie in [0, 1]).
 SHIFT = -1e-3
-
-Program = Generator[Exchange | Gather, object, object]
 
 
 @dataclass(frozen=True)
@@ -193,12 +191,12 @@ class Coarse:
         return sla.cho_solve(self.factor, c) if self.factor is not None else np.zeros_like(c)
 
 
-def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: int, most: int) -> Program:
+def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: int, most: int) -> Program[Coarse]:
     """Build the coarse space (two communication stages): exchange the separator rows of Z,
     form this agent's block row of E, gather every agent's block row, assemble and factorise E."""
     local = layout.local
     Z = coarse_modes(system, first, most)
-    received = yield Exchange(layout.separator_rows(Z), same_width=False)
+    received: Exchanged = yield Exchange(layout.separator_rows(Z), same_width=False)
     blocks = [Z.T @ (system.own @ Z)]
     columns = layout.block
     for b in local.neighbours:
@@ -207,13 +205,13 @@ def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: in
         cols = (slots[:, None] * columns + np.arange(columns)).ravel()
         blocks.append(Z.T @ (system.cross[:, cols] @ Zb))
     header = [float(Z.shape[1]), float(len(local.neighbours)), *map(float, local.neighbours)]
-    rows_of_all = yield Gather(np.concatenate([header, *(blk.ravel() for blk in blocks)]))
-    sizes = {a: int(v[0]) for a, v in zip(team, rows_of_all)}
+    rows_of_all: Gathered = yield Gather(np.concatenate([header, *(blk.ravel() for blk in blocks)]))
+    sizes = {a: int(v[0]) for a, v in zip(team, rows_of_all, strict=True)}
     _check_coarse_rows(team, rows_of_all, sizes)
-    offsets = dict(zip(team, np.cumsum([0] + [sizes[a] for a in team])[:-1].tolist()))
+    offsets = dict(zip(team, np.cumsum([0] + [sizes[a] for a in team])[:-1].tolist(), strict=True))
     total = sum(sizes.values())
     E = np.zeros((total, total))
-    for a, v in zip(team, rows_of_all):
+    for a, v in zip(team, rows_of_all, strict=True):
         deg = int(v[1])
         peers = [a] + [int(x) for x in v[2: 2 + deg]]
         at = 2 + deg
@@ -230,7 +228,7 @@ def coarse_space(layout: Layout, system: LocalSystem, team: list[int], first: in
 def _check_coarse_rows(team: list[int], rows_of_all: list[np.ndarray], sizes: dict[int, int]) -> None:
     """The gathered block rows of E must fit together (sizes, peers in the team, lengths)."""
     members = set(team)
-    for a, v in zip(team, rows_of_all):
+    for a, v in zip(team, rows_of_all, strict=True):
         if v.size < 2 or v[0] != sizes[a] or sizes[a] < 0 or v[1] != int(v[1]) or v[1] < 0 or v.size < 2 + int(v[1]):
             raise ValueError(f"agent {a}'s coarse block row has a malformed header")
         peers = v[2: 2 + int(v[1])]
@@ -268,7 +266,8 @@ class BlockSolver:
 
 
 def pcg(layout: Layout, system: LocalSystem, block: BlockSolver, coarse: Coarse, rhs: np.ndarray,
-        absolute: float = 0.0, relative: float = CG_RELATIVE, max_iterations: int = CG_MAX_ITERATIONS) -> Program:
+        absolute: float = 0.0, relative: float = CG_RELATIVE,
+        max_iterations: int = CG_MAX_ITERATIONS) -> Program[tuple[np.ndarray, int]]:
     """Solve ``H x = rhs`` (the agent's rows ``rhs (size, w)``, w columns at once) by conjugate
     gradients with M⁻¹ = D⁻¹ + Z E⁻¹ Zᵀ; returns the agent's rows of x and the iteration count.
 
@@ -286,7 +285,7 @@ def pcg(layout: Layout, system: LocalSystem, block: BlockSolver, coarse: Coarse,
     x = np.zeros_like(rhs)
     r = rhs.copy()
     m = coarse.Z.shape[1]
-    parts = yield Gather((coarse.Z.T @ r).ravel(), size=lambda a: coarse.sizes[a] * w)
+    parts: Gathered = yield Gather((coarse.Z.T @ r).ravel(), size=lambda a: coarse.sizes[a] * w)
     c = np.concatenate([v.reshape(v.size // w, w) for v in parts])
 
     def preconditioned(r: np.ndarray) -> np.ndarray:
@@ -302,7 +301,7 @@ def pcg(layout: Layout, system: LocalSystem, block: BlockSolver, coarse: Coarse,
     iterations = 0
     while iterations < max_iterations:
         iterations += 1
-        received = yield Exchange(layout.separator_rows(z))
+        received: Exchanged = yield Exchange(layout.separator_rows(z))
         Hz = system.own @ z + system.cross @ layout.foreign_vector(received, w)
         parts = yield Gather(np.concatenate([np.sum(r * z, 0), np.sum(z * Hz, 0), np.sum(z * q, 0),
                                              (coarse.Z.T @ Hz).ravel()]), size=lambda a: (3 + coarse.sizes[a]) * w)
@@ -338,7 +337,8 @@ class TeamSolver:
         self.block = BlockSolver()
         self.coarse: Coarse | None = None
 
-    def solve(self, jacobian: np.ndarray, weight: np.ndarray, residual: np.ndarray, absolute: float = 0.0) -> Program:
+    def solve(self, jacobian: np.ndarray, weight: np.ndarray, residual: np.ndarray,
+              absolute: float = 0.0) -> Program[tuple[np.ndarray, int]]:
         """The agent's rows of the least-squares step ``−H⁻¹g`` of measurements with Jacobians
         ``(m, b', 2b)``, weights and residuals ``(m, b'[, w])``; returns ``(step (size, w), iterations)``."""
         system = self.builder.system(jacobian, weight)

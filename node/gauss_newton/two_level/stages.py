@@ -23,14 +23,18 @@ still carries its last payload, for the neighbours still completing it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Generator
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
 from swarmpose.problem.local_graph import LocalGraph
 
 EXCHANGE, GATHER, DONE = "exchange", "gather", "done"
+
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,16 @@ class Gather:
 
     values: np.ndarray
     size: Callable[[int], int] | None = None
+
+
+# The answers the runner sends back into a program: to an Exchange, every neighbour's rows for the
+# agent's foreign poses ``{b: (foreign slots, rows)}``; to a Gather, every agent's contribution.
+Exchanged = dict[int, tuple[np.ndarray, np.ndarray]]
+Gathered = list[np.ndarray]
+# An agent's program (or a part of one) returning ``T``.  The answer's type depends on the kind of
+# request (Exchanged or Gathered), which one send type cannot say: the send type is ``Any`` and
+# the program annotates what it receives (``received: Exchanged = yield Exchange(...)``).
+Program = Generator[Exchange | Gather, Any, T]
 
 
 @dataclass(frozen=True)
@@ -86,7 +100,7 @@ class StageRunner:
     """
 
     def __init__(self, local: LocalGraph, team: list[int], separator_ids: np.ndarray,
-                 program: Generator[Exchange | Gather, object, object]) -> None:
+                 program: Program[object]) -> None:
         self.local = local
         self.team = sorted(int(a) for a in team)
         self.separator_ids = np.asarray(separator_ids, dtype=np.int64)
@@ -105,7 +119,7 @@ class StageRunner:
     def done(self) -> bool:
         return self._request is None
 
-    def _start(self, resume) -> None:
+    def _start(self, resume: Callable[[], Exchange | Gather]) -> None:
         try:
             self._request = resume()
         except StopIteration as stop:
@@ -137,13 +151,15 @@ class StageRunner:
             return None
         return payload
 
-    def _exchanged(self) -> dict[int, tuple[np.ndarray, np.ndarray]] | None:
-        out = {}
+    def _exchanged(self, request: Exchange) -> Exchanged | None:
+        out: Exchanged = {}
         for b in self.local.neighbours:
             payload = self._payload(b)
             if payload is None:
                 return None
-            width_ok = not self._request.same_width or payload.rows.shape[1] == self._request.rows.shape[1]
+            # an exchange payload always has ids and rows (the decoder and _own_payload build it so)
+            assert payload.ids is not None and payload.rows is not None
+            width_ok = not request.same_width or payload.rows.shape[1] == request.rows.shape[1]
             if payload.rows.shape[0] != payload.ids.size or not width_ok:
                 self.ignored += 1
                 return None
@@ -156,15 +172,17 @@ class StageRunner:
             out[b] = (slots[mine], payload.rows[mine])
         return out
 
-    def _gathered(self) -> list[np.ndarray] | None:
+    def _gathered(self, request: Gather) -> Gathered | None:
         for b in self.local.neighbours:
             payload = self._payload(b)
             if payload is None:
                 continue
+            # a gather payload always has its contributions (the decoder and _own_payload build it so)
+            assert payload.known is not None
             for origin, values in payload.known.items():
                 if origin in self._known:
                     continue
-                size = self._request.size
+                size = request.size
                 if origin not in self.team or (size is not None and values.size != size(origin)):
                     self.ignored += 1
                     continue
@@ -176,13 +194,14 @@ class StageRunner:
     def advance(self) -> bool:
         """Complete as many stages as the held messages allow; whether anything new is to be sent."""
         before = (self.stage, len(self._known))
-        while not self.done:
-            answer = self._exchanged() if isinstance(self._request, Exchange) else self._gathered()
+        while self._request is not None:  # not done
+            request = self._request
+            answer = self._exchanged(request) if isinstance(request, Exchange) else self._gathered(request)
             if answer is None:
                 break
             self._previous = self._own_payload()
             self.stage += 1
-            self._start(lambda: self._program.send(answer))
+            self._start(functools.partial(self._program.send, answer))
         return (self.stage, len(self._known)) != before
 
     def _own_payload(self) -> StagePayload:
@@ -199,6 +218,7 @@ class StageRunner:
         — E's block rows — swamped the router on garage in 16 agents.)"""
         if payload.kind != GATHER:
             return payload
+        assert payload.known is not None  # our own gather payload (_own_payload) has its contributions
         missing: set[int] = set()
         for b in self.local.neighbours:
             msg = self._inbox.get(b)
