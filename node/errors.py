@@ -6,6 +6,8 @@ prints its message on one line and exits non-zero, without a traceback.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 class SwarmposeError(Exception):
     """Base class of every error swarmpose reports to its user."""
@@ -43,3 +45,14 @@ def _describe_component(vertices: list[int]) -> str:
     if len(vertices) <= 6:
         return "{" + ", ".join(str(v) for v in vertices) + "}"
     return f"{{{vertices[0]}, {vertices[1]}, ..., {vertices[-1]}}} ({len(vertices)} vertices)"
+
+
+def read_text(path: str | Path, named: str) -> str:
+    """The text of a file the user named (``named``: how, e.g. ``"--acl FILE"``'s flag), or a one-line
+    :class:`SwarmposeError` saying it does not exist or cannot be read."""
+    try:
+        return Path(path).read_text()
+    except FileNotFoundError:
+        raise SwarmposeError(f"{named} {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SwarmposeError(f"{named} {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None

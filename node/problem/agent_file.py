@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.errors import InputError, SwarmposeError, read_text
 from swarmpose.geometry import rotation
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.local import LocalProblem, local_problem
@@ -199,12 +199,7 @@ def save_agent_file(scenario: Scenario, agent: int, path: str | Path) -> None:
 
 def _read_json(path: str) -> Any:
     """The parsed JSON of ``path``, or None if it is not JSON (then it is a Zenoh JSON5 file)."""
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        raise SwarmposeError(f"--config {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SwarmposeError(f"--config {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+    text = read_text(path, "--config")
     try:
         return json.loads(text)
     except json.JSONDecodeError:

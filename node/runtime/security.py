@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarmpose.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError, read_text
 
 ACL_FORMAT = "swarmpose-acl/1"
 
@@ -85,13 +85,7 @@ def _existing_file(path: str | None, flag: str) -> str | None:
 
 def read_password(path: str) -> str:
     """The password in ``path``: its first line, without the line break; it must not be empty."""
-    try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        raise SwarmposeError(f"--password-file {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SwarmposeError(f"--password-file {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
-    lines = text.splitlines()
+    lines = read_text(path, "--password-file").splitlines()
     if not lines or not lines[0]:
         raise SwarmposeError(f"--password-file {path}: the first line (the password) is empty")
     return lines[0]
@@ -105,12 +99,9 @@ def check_user(user: str, where: str) -> str:
 
 
 def _read_roles(path: str) -> Any:
+    text = read_text(path, "--acl")
     try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise SwarmposeError(f"--acl {path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SwarmposeError(f"--acl {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+        return json.loads(text)
     except json.JSONDecodeError as exc:
         raise SwarmposeError(f"{path}:{exc.lineno}: not valid JSON: {exc.msg}") from None
 

@@ -278,34 +278,20 @@ def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R
     """
     t = graph.initial_t if t is None else t
     R = graph.initial_R if R is None else R
-    vertex_source = graph.initial_rotation_source
+    d = graph.dimension
+    vtag, etag, triu = (VERTEX3, EDGE3, _TRIU6) if d == 3 else (VERTEX2, EDGE2, _TRIU3)
     ids = np.arange(graph.n) if graph.ids is None else graph.ids
     lines: list[str] = []
     if t is not None and R is not None:
-        if graph.dimension == 3:
-            q = _rotation_fields(3, R, vertex_source)
-            lines += [f"{VERTEX3} {ids[k]} {_fmt(t[k])} {_fmt(q[k])}" for k in range(graph.n)]
-        else:
-            yaw = _rotation_fields(2, R, vertex_source)
-            lines += [f"{VERTEX2} {ids[k]} {_fmt(t[k])} {float(yaw[k])!r}" for k in range(graph.n)]
+        rot = _rotation_fields(d, R, graph.initial_rotation_source).reshape(graph.n, -1)  # quaternions | yaws
+        lines += [f"{vtag} {ids[k]} {_fmt(t[k])} {_fmt(rot[k])}" for k in range(graph.n)]
     info = graph.information
-    if graph.dimension == 3:
-        q = _rotation_fields(3, graph.R, graph.rotation_source)
-        if info is None:
-            info = np.broadcast_to(np.eye(6), (graph.m, 6, 6))
-        flat = info[:, _TRIU6[0], _TRIU6[1]]
-        lines += [
-            f"{EDGE3} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(q[k])} {_fmt(flat[k])}"
-            for k in range(graph.m)
-        ]
-    else:
-        yaw = _rotation_fields(2, graph.R, graph.rotation_source)
-        if info is None:
-            info = np.broadcast_to(np.eye(3), (graph.m, 3, 3))
-        flat = info[:, _TRIU3[0], _TRIU3[1]]
-        lines += [
-            f"{EDGE2} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {float(yaw[k])!r} {_fmt(flat[k])}"
-            for k in range(graph.m)
-        ]
+    if info is None:
+        size = 6 if d == 3 else 3  # information order: translation, then rotation
+        info = np.broadcast_to(np.eye(size), (graph.m, size, size))
+    flat = info[:, triu[0], triu[1]]
+    rot = _rotation_fields(d, graph.R, graph.rotation_source).reshape(graph.m, -1)
+    lines += [f"{etag} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(rot[k])} {_fmt(flat[k])}"
+              for k in range(graph.m)]
     lines += [f"{FIX} {ids[v]}" for v in graph.fixed]
     Path(path).write_text("\n".join(lines) + "\n")
