@@ -37,6 +37,9 @@ class Judge(Protocol):
     kind: str
     agents: list[int]
     graph: PoseGraph
+    # the pose id and owning agent of each row of poses(), and of each vertex of graph
+    pose_ids: np.ndarray
+    owner: np.ndarray
     consistent: bool
     # where the observer reads each agent's estimate: its published "state", or a query of "estimate"
     estimate_key: str

@@ -12,6 +12,7 @@ import sys
 import threading
 
 from swarmpose.runtime import zconfig
+from swarmpose.runtime.arguments import Parser, positive_int
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 
@@ -25,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--connect", action="append", default=None, metavar="ENDPOINT",
                    help="another router to link to (repeatable), for multi-site deployments")
     p.add_argument("--config", default=None, metavar="FILE.json5", help="Zenoh configuration applied first")
-    p.add_argument("--lease-ms", type=int, default=zconfig.DEFAULT_LEASE_MS, help="link lease (liveliness), ms")
+    p.add_argument("--lease-ms", type=positive_int, default=zconfig.DEFAULT_LEASE_MS, metavar="MS",
+                   help="link lease (liveliness), ms")
     add_security_options(p, router=True)
     p.add_argument("--watch-parent", type=int, default=None, metavar="PID", help=argparse.SUPPRESS)
     p.set_defaults(func=run)
@@ -56,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m swarmpose.router.main ...``: the router alone, without importing the operator tools."""
     from swarmpose.errors import SwarmposeError
 
-    parser = argparse.ArgumentParser(prog="swarmpose")
+    parser = Parser(prog="swarmpose")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)
     args = parser.parse_args(["router", *(sys.argv[1:] if argv is None else argv)])

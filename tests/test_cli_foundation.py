@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import tomllib
@@ -25,7 +26,7 @@ def edge(i, j):
 
 
 def info_json(run_cli, path):
-    code, out, err = run_cli("info", path, "--json")
+    code, out, err = run_cli("info", path, "--json", "-")
     assert code == 0 and err == ""
     return json.loads(out)
 
@@ -122,7 +123,7 @@ def test_info_text_output(scenario_file, run_cli):
 
 def test_info_subprocess_prints_json(scenario_file, run_process):
     path = scenario_file("paper-ring", seed=0)
-    proc = run_process("info", path, "--json")
+    proc = run_process("info", path, "--json", "-")
     assert proc.returncode == 0 and proc.stderr == ""
     facts = json.loads(proc.stdout)
     assert (facts["n"], facts["m"]) == (5, 10)
@@ -193,7 +194,6 @@ def test_scenario_from_g2o_cli(g2o_file, tmp_path, run_cli):
 @pytest.mark.parametrize("argv, message", [
     (["scenario", "make", "paper-ring", "--agents", "2"],
      "swarmpose scenario: error: paper-ring needs at least 3 agents"),
-    (["scenario", "from-g2o", "{src}", "--agents", "0"], "swarmpose scenario: error: --agents must be at least 1"),
     (["scenario", "from-g2o", "{src}", "--agents", "9"],
      "swarmpose scenario: error: --agents must be in [1, 2], got 9"),
     (["scenario", "from-g2o", "{missing}"],
@@ -213,3 +213,34 @@ def test_usage_errors_exit_two(tmp_path, run_cli):
     assert code == 2 and "invalid choice" in err
     code, _, err = run_cli("info")
     assert code == 2 and "required" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["scenario", "from-g2o", "g.g2o", "--agents", "0", "--out", "x.json"],
+     "swarmpose scenario from-g2o: error: argument --agents: expected an integer in [1, ∞), got 0"),
+    (["spawn", "ring.json", "--tol", "0"], "spawn: error: argument --tol: expected a number in (0, ∞), got 0"),
+    (["spawn", "ring.json", "--rate", "-5"], "argument --rate: expected a number in [0, ∞), got -5"),
+    (["spawn", "ring.json", "--loss", "1.5"], "argument --loss: expected a number in [0, 1), got 1.5"),
+    (["simulate", "ring.json", "--drop", "nan"], "argument --drop: expected a number in [0, 1), got nan"),
+    (["scenario", "make", "paper-ring", "--out", "/nonexistent/dir/r.json"],
+     "argument --out: /nonexistent/dir/r.json: folder /nonexistent/dir does not exist"),
+    (["solve", "g.g2o", "--json", "/nonexistent/r.json"], "argument --json: /nonexistent/r.json: folder /nonexistent"),
+    (["scenario", "split", "ring.json", "--out-dir", "/proc/version/x"], "argument --out-dir: /proc/version/x: cannot"),
+])
+def test_bad_numbers_and_paths_are_usage_errors_before_any_work(run_cli, argv, message):
+    code, out, err = run_cli(*argv)
+    assert code == 2 and out == "" and message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_every_flag_has_help():
+    from swarmpose.tools.cli import build_parser
+
+    def walk(parser, path):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    yield from walk(sub, [*path, name])
+            elif not isinstance(action, (argparse._HelpAction, argparse._VersionAction)) and not action.help:
+                yield f"{' '.join(path)} {action.option_strings or action.dest}"
+
+    assert list(walk(build_parser(), ["swarmpose"])) == []

@@ -24,7 +24,7 @@ def _cert(path: Path) -> x509.Certificate:
 
 
 def test_certs_form_a_verifiable_chain_with_the_requested_names(run_cli, tmp_path):
-    code, out, err = run_cli("deploy", "certs", "--out", tmp_path, "--router", "edge=edge.example.org,192.168.10.1",
+    code, out, err = run_cli("deploy", "certs", "--out-dir", tmp_path, "--router", "edge=edge.example.org,192.168.10.1",
                              "--client", "robot-7", "--days", "30")
     assert code == 0, err
     assert "keep it off the robots" in out
@@ -53,10 +53,9 @@ def test_certs_form_a_verifiable_chain_with_the_requested_names(run_cli, tmp_pat
     (["--router", "r=bad name"], "'bad name' is neither a host name nor an IP address"),
     (["--client", "ca"], "certificate names must be distinct and not 'ca'"),
     (["--client", "a/b"], "certificate name 'a/b' must be letters"),
-    (["--days", "0"], "--days must be at least 1"),
 ])
 def test_bad_certificate_requests_are_one_line(run_cli, tmp_path, args, message):
-    code, _, err = run_cli("deploy", "certs", "--out", tmp_path, *args)
+    code, _, err = run_cli("deploy", "certs", "--out-dir", tmp_path, *args)
     assert code == 1 and message in err and len(err.strip().splitlines()) == 1
 
 

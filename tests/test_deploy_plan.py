@@ -38,7 +38,7 @@ def team(tmp_path: Path) -> Path:
 @pytest.fixture
 def plan(run_cli: Callable[..., tuple[int, str, str]], team: Path, tmp_path: Path) -> Path:
     out = tmp_path / "plan"
-    code, stdout, err = run_cli("deploy", "plan", EXAMPLE, "--scenario", team, "--out", out)
+    code, stdout, err = run_cli("deploy", "plan", EXAMPLE, "--scenario", team, "--out-dir", out)
     assert code == 0, err
     assert "plan/gamma: router at 192.168.10.3:7447, agents [8, 9, 10, 11]" in stdout
     return out
@@ -134,14 +134,14 @@ def test_plain_inventory_gives_tcp_and_no_secrets(run_cli, team, tmp_path):
     inventory = tmp_path / "lab.toml"
     inventory.write_text('[[hosts]]\nname = "one"\naddress = "10.0.0.1"\nagents = [0, 1, 2, 3, 4, 5]\n'
                          '[[hosts]]\nname = "two"\naddress = "lab-two.local"\nagents = [6, 7, 8, 9, 10, 11]\n')
-    code, _, err = run_cli("deploy", "plan", inventory, "--scenario", team, "--out", tmp_path / "plan")
+    code, _, err = run_cli("deploy", "plan", inventory, "--scenario", team, "--out-dir", tmp_path / "plan")
     assert code == 0, err
     router = _zenoh(tmp_path / "plan" / "two" / "router.json5")
     assert router["connect"]["endpoints"] == ["tcp/10.0.0.1:7447"]
     assert router["access_control"]["enabled"] is False
     assert not (tmp_path / "plan" / "two" / "secrets").exists() and not (tmp_path / "plan" / "ca").exists()
     assert "--user" not in (tmp_path / "plan" / "two" / "commands.sh").read_text()
-    code, _, err = run_cli("deploy", "plan", inventory, "--scenario", team, "--out", tmp_path / "plan")
+    code, _, err = run_cli("deploy", "plan", inventory, "--scenario", team, "--out-dir", tmp_path / "plan")
     assert code == 1 and "exists and is not an empty directory" in err
 
 
@@ -177,5 +177,5 @@ def test_bad_inventories_name_the_file_and_field(tmp_path, text, message):
 
 
 def test_missing_inventory_is_one_line(run_cli, team, tmp_path):
-    code, _, err = run_cli("deploy", "plan", tmp_path / "nope.toml", "--scenario", team, "--out", tmp_path / "p")
+    code, _, err = run_cli("deploy", "plan", tmp_path / "nope.toml", "--scenario", team, "--out-dir", tmp_path / "p")
     assert code == 1 and err.strip().endswith("nope.toml: no such inventory file") and len(err.splitlines()) == 1

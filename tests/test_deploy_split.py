@@ -36,7 +36,7 @@ def _same(a: LocalProblem | None, b: LocalProblem) -> bool:
 def test_split_files_give_back_each_agents_local_problem_bit_for_bit(run_cli, tmp_path, dimension):
     scenario = generators.random_geometric(8, seed=2, dimension=dimension)
     save_scenario(scenario, tmp_path / "rg.json")
-    code, out, err = run_cli("scenario", "split", tmp_path / "rg.json", "--out", tmp_path / "agents")
+    code, out, err = run_cli("scenario", "split", tmp_path / "rg.json", "--out-dir", tmp_path / "agents")
     assert code == 0, err
     assert "wrote 8 agent files" in out
     files = sorted((tmp_path / "agents").iterdir())

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -11,9 +9,11 @@ from swarmpose.consensus import messages
 from swarmpose.runtime.agent import FRESH_INTERVALS, delay_damping
 from tests.runtime_helpers import accepted
 
+NOW = 1.8e9  # a wall-clock time (s): the stamps and the step use the same one, so load cannot skew ages
+
 
 def _held(*ages_s: float) -> dict[int, messages.State]:
-    now = time.time()
+    now = NOW
     return {j: accepted(messages.decode_state(messages.encode_state(j, 1, 5, np.zeros(3), np.zeros(3), now - age),
                                               j))
             for j, age in enumerate(ages_s)}
@@ -28,4 +28,4 @@ def _held(*ages_s: float) -> dict[int, messages.State]:
 def test_the_step_is_scaled_by_the_oldest_neighbour_value_beyond_a_few_own_intervals(ages, interval, expected):
     """1 while every value is at most FRESH_INTERVALS of the agent's own step intervals old, then
     FRESH_INTERVALS·interval / age of the oldest (the 50 ± 10 ms delay test depends on it)."""
-    assert delay_damping(_held(*ages), interval) == pytest.approx(expected, rel=1e-2)  # ms between stamping and use
+    assert delay_damping(_held(*ages), interval, NOW) == pytest.approx(expected, rel=1e-5)  # stamps: float64 s

@@ -61,7 +61,7 @@ def test_random_geometric_team_of_20_converges(tmp_path):
 
 def test_broken_edge_is_diagnosed_inconsistent_not_timeout(ring, tmp_path):
     proc, report = _spawn(ring, tmp_path, "--consistency", "broken-edge", timeout=60.0)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert proc.returncode == 4, proc.stdout + proc.stderr  # inconsistent / diverging
     assert report["verdict"] == "inconsistent"
     assert report["consistency"]["minimal_violation_x"] > 1e-6
     assert report["drift"]["x"] is not None and report["wall_s"] < 50

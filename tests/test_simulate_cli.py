@@ -49,7 +49,7 @@ def test_simulate_broken_edge_reports_the_drift(
     out = tmp_path / "broken.json"
     code, stdout, _ = run_cli("simulate", scenario, "--mode", "translation", "--consistency", "broken-edge",
                               "--steps", "300", "--json", out)
-    assert code == 2
+    assert code == 4  # inconsistent measurements
     doc = _read(out)
     assert doc["converged"] is False and "inconsistent" in doc["diagnosis"]
     predicted, measured = np.array(doc["drift"]["t"]), np.array(doc["drift"]["measured_t"])
@@ -65,7 +65,7 @@ def test_simulate_raw_async_and_options(
     scenario = scenario_file("paper-ring", agents=5, seed=2)
     out = tmp_path / "raw.json"
     code, _, _ = run_cli("simulate", scenario, "--consistency", "raw", "--steps", "200", "--json", out)
-    assert code == 2
+    assert code == 4
     doc = _read(out)
     assert doc["translation_law"] == "3a" and doc["drift"]["t"] is not None
     out2 = tmp_path / "async.json"
@@ -83,7 +83,7 @@ def test_simulate_errors_are_one_line(
     assert code == 1 and err.count("\n") == 1 and "missing.json" in err
     scenario = scenario_file("paper-ring", agents=5, seed=0)
     code, _, err = run_cli("simulate", scenario, "--step-size", "-1")
-    assert code == 1 and "step size" in err and err.count("\n") == 1
+    assert code == 2 and "argument --step-size: expected a number in (0, ∞), got -1" in err and err.count("\n") == 1
 
 
 def test_figures_writes_both_pngs(
@@ -93,7 +93,7 @@ def test_figures_writes_both_pngs(
 
     monkeypatch.setattr(paper_figures, "DIVERGENCE_TIME", 10.0)
     monkeypatch.setattr(paper_figures, "CONVERGENCE_TIME", 3.0)
-    code, stdout, _ = run_cli("figures", "--out", tmp_path, "--seed", "1")
+    code, stdout, _ = run_cli("figures", "--out-dir", tmp_path, "--seed", "1")
     assert code == 0
     for name in ("fig2.png", "fig3.png"):
         data = (tmp_path / name).read_bytes()

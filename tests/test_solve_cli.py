@@ -130,7 +130,7 @@ def test_bench_solve_writes_json(run_cli: Callable[..., tuple[int, str, str]], t
     folder.mkdir()
     write_g2o(folder / "small.g2o", graph)
     report = tmp_path / "bench.json"
-    code, out, err = run_cli("bench", "solve", "--datasets", folder, "--repeat", "1", "--grid", "10", "--json", report)
+    code, out, err = run_cli("bench", "solve", "--datasets", folder, "--repeats", "1", "--grid", "10", "--json", report)
     assert code == 0, err
     data = json.loads(report.read_text())
     row = data["datasets"][0]

@@ -2,7 +2,8 @@
 
 Each command module exposes ``register(subparsers)``, which adds its parser(s) and sets
 ``func`` to a callable taking the parsed namespace and returning the exit code.
-Errors derived from :class:`SwarmposeError` are printed as one line, exit code 1.
+Errors derived from :class:`SwarmposeError` are printed as one line, exit code 1; a bad flag or
+value is argparse's usage error, one line too, exit code 2 (:mod:`swarmpose.tools.verdicts`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from collections.abc import Sequence
 
 from swarmpose import __version__
 from swarmpose.errors import SwarmposeError
+from swarmpose.runtime.arguments import Parser
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
 
 # Modules that each contribute subcommands, in the order shown by --help.
 COMMAND_MODULES = (
@@ -34,9 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered subcommand."""
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="swarmpose",
         description="Distributed consensus pose estimation over Zenoh, and centralized reference solvers.",
+        epilog=EXIT_CODES_EPILOG,
     )
     parser.add_argument("--version", action="version", version=f"swarmpose {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

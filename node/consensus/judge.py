@@ -47,6 +47,7 @@ class ConsensusJudge:
 
     def __init__(self, meas: Mapping[int, MeasurementSet], scenario: Scenario | None = None) -> None:
         self.agents, self.graph = graph_from_measurements(meas)
+        self.pose_ids = self.owner = np.array(self.agents, dtype=np.int64)  # one pose per agent
         settings = {(m.estimator, m.mode, m.law, m.consistency) for m in meas.values()}
         if len(settings) != 1:
             raise SwarmposeError(f"agents disagree on estimator/mode/law/consistency: {sorted(settings)}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
 
 MODES = ("translation", "rotation", "pose")
@@ -23,4 +24,4 @@ class ConsensusOptions:
                             "broken-edge: pairwise, then agent 0's measurement of its first neighbour +2.5%%",
                             choices=CONSISTENCY_OPTIONS)
     step_size: float | None = flag(None, "--step-size", "Euler step ε (default: the safe rule 1/(2·d_max))",
-                                   metavar="EPS")
+                                   metavar="EPS", parse=positive)

@@ -42,6 +42,10 @@ class GaussNewtonJudge:
         def joined(name: str) -> np.ndarray:
             return np.concatenate([getattr(meas[a], name) for a in self.agents])
 
+        self.pose_ids = np.arange(n)
+        self.owner = np.zeros(n, dtype=np.int64)
+        for a in self.agents:
+            self.owner[meas[a].owned] = a
         d = meas[self.agents[0]].dimension
         self.graph = PoseGraph(dimension=d, n=n, i=joined("i"), j=joined("j"), t=joined("t"), R=joined("R"),
                                kappa=joined("kappa"), tau=joined("tau"))

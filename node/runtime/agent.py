@@ -55,7 +55,7 @@ INTERVAL_SMOOTHING = 0.9
 FRESH_INTERVALS = 2.0
 
 
-def delay_damping(latest: dict[int, Any], interval_s: float) -> float:
+def delay_damping(latest: dict[int, Any], interval_s: float, now: float) -> float:
     """Step scale in (0, 1] that keeps ``ε × staleness`` bounded when neighbour values are old.
 
     With values τ seconds old an agent taking steps every ``interval_s`` applies about
@@ -65,8 +65,9 @@ def delay_damping(latest: dict[int, Any], interval_s: float) -> float:
     ``FRESH_INTERVALS·interval_s / τ`` once τ exceeds that (no change for fresh values).  τ is
     measured with the senders' stamps: it assumes clocks synchronised to well below the
     delay (NTP); a clock ahead of ours only weakens the damping back to the plain law.
+    ``now`` is this agent's wall-clock time (``time.time()``) when the step is taken.
     """
-    age = time.time() - min(s.stamp for s in latest.values())
+    age = now - min(s.stamp for s in latest.values())
     fresh = FRESH_INTERVALS * interval_s
     return 1.0 if age <= fresh else fresh / age
 
@@ -300,7 +301,7 @@ class Agent:
         if version == clock.used_version or not set(self.neighbours) <= latest.keys():
             return False
         started = time.perf_counter()
-        changed = self.estimator.step(latest, delay_damping(latest, clock.interval))
+        changed = self.estimator.step(latest, delay_damping(latest, clock.interval, time.time()))
         clock.interval = INTERVAL_SMOOTHING * clock.interval + (1 - INTERVAL_SMOOTHING) * (started - clock.last_step)
         clock.last_step = started
         clock.used_version = version

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from collections.abc import Callable
 from typing import Any, TypeVar
 
 T = TypeVar("T")
@@ -26,12 +27,14 @@ class Flag:
     choices: tuple[str, ...] | None = None
     switch: bool = False  # a store_true flag (the field is a bool, default False)
     group: str | None = None  # the --help section it is listed in (None: the parser's own)
+    parse: Callable[[str], Any] | None = None  # argparse type checking the value (default: from the annotation)
 
 
-def flag(default: Any, name: str, help: str, *, metavar: str | None = None,
-         choices: tuple[str, ...] | None = None, switch: bool = False, group: str | None = None) -> Any:
+def flag(default: Any, name: str, help: str, *, metavar: str | None = None, choices: tuple[str, ...] | None = None,
+         switch: bool = False, group: str | None = None, parse: Callable[[str], Any] | None = None) -> Any:
     """A dataclass field with ``default`` whose flag is ``name`` (see :class:`Flag`)."""
-    return dataclasses.field(default=default, metadata={"flag": Flag(name, help, metavar, choices, switch, group)})
+    spec = Flag(name, help, metavar, choices, switch, group, parse)
+    return dataclasses.field(default=default, metadata={"flag": spec})
 
 
 def _flags(cls: type) -> list[tuple[dataclasses.Field[Any], Flag]]:
@@ -59,7 +62,7 @@ def add_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: ty
         if spec.switch:
             target.add_argument(spec.name, dest=field.name, action="store_true", help=spec.help)
             continue
-        target.add_argument(spec.name, dest=field.name, default=default, type=_parse_type(field),
+        target.add_argument(spec.name, dest=field.name, default=default, type=spec.parse or _parse_type(field),
                             choices=spec.choices, metavar=spec.metavar, help=spec.help)
 
 

@@ -12,6 +12,7 @@ import sys
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.agent_file import AgentData, AgentFile, ScenarioAgent, classify_configs
 from swarmpose.problem.scenario import load_scenario
+from swarmpose.runtime.arguments import Parser, positive
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.runtime.settings import AgentSettings, make_agent
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", action="append", default=[], metavar="FILE",
                    help="repeatable: a per-agent file (swarmpose-agent/1, from `scenario split`; replaces "
                         "--scenario/--id) or a Zenoh JSON5 configuration applied first")
-    p.add_argument("--handshake-timeout", type=float, default=30.0, metavar="S",
+    p.add_argument("--handshake-timeout", type=positive, default=30.0, metavar="S",
                    help="give up when a neighbour has not answered the start-up round after S seconds")
     AgentSettings.add_arguments(p)
     p.add_argument("--seed", type=int, default=None, help="seed of the injected faults (default: random)")
@@ -61,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m swarmpose.runtime.main ...``: the agent alone, without importing the operator tools."""
-    parser = argparse.ArgumentParser(prog="swarmpose")
+    parser = Parser(prog="swarmpose")
     sub = parser.add_subparsers(dest="command", required=True)
     register(sub)
     args = parser.parse_args(["agent", *(sys.argv[1:] if argv is None else argv)])

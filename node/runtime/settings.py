@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 from swarmpose.families import FAMILIES, family
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.agent import Agent, RuntimeOptions
+from swarmpose.runtime.arguments import fraction_below_one, non_negative, positive, positive_int
 from swarmpose.runtime.faults import Delay, Pause, ReceiveFaults
 from swarmpose.runtime.flags import add_flags, flag, from_namespace, to_argv
 from swarmpose.runtime.security import Security
@@ -27,12 +28,13 @@ if TYPE_CHECKING:
 class FaultSettings:
     """Fault injection and robustness flags of an agent (``--loss``, ``--delay``, …)."""
 
-    loss: float = flag(0.0, "--loss", "drop each received state with probability P", metavar="P")
+    loss: float = flag(0.0, "--loss", "drop each received state with probability P", metavar="P",
+                       parse=fraction_below_one)
     delay: str | None = flag(None, "--delay", "delay received states by MS ± JITTER ms", metavar="MS[:JITTER]")
     pause_after: str | None = flag(None, "--pause-after", "after iteration K stop updating and publishing for "
                                    "SECONDS", metavar="K:SECONDS")
     stale_after: float = flag(1.0, "--stale-after", "report a silent neighbour as stale after S seconds (its last "
-                              "value is still used)", metavar="S")
+                              "value is still used)", metavar="S", parse=positive)
     telemetry: str | None = flag(None, "--telemetry", "append a per-iteration CSV to DIR/agent_<id>.csv",
                                  metavar="DIR")
     no_resume: bool = flag(False, "--no-resume", "start from the scenario's initial estimate even if neighbours "
@@ -53,9 +55,9 @@ class AgentSettings:
                           choices=tuple(FAMILIES))
     rate: float | None = flag(None, "--rate", "update rate in Hz; 0 = as fast as possible (default 100, and 0 for "
                               "the lock-step --gn-method two-level, whose stages only wait for messages)",
-                              metavar="HZ")
+                              metavar="HZ", parse=non_negative)
     lease_ms: int = flag(zconfig.DEFAULT_LEASE_MS, "--lease-ms", "Zenoh link lease: a frozen agent is seen as gone "
-                         "after about this long")
+                         "after about this long", metavar="MS", parse=positive_int)
     faults: FaultSettings = field(default_factory=FaultSettings)
     family_options: Any = None
 

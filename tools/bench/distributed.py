@@ -19,6 +19,7 @@ from typing import Any
 from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.options import METHODS, GaussNewtonOptions
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR, bytes_received
@@ -36,8 +37,8 @@ class DistributedBench:
     datasets: str = flag(str(DEFAULT_DATASETS_DIR), "--datasets", "folder of the g2o files", metavar="DIR")
     graphs: str = flag(",".join(DATASETS), "--graphs", "comma-separated g2o files in DIR")
     agents: str = flag("4,8,16", "--agents", "comma-separated splits")
-    tol: float = flag(1e-6, "--tol", "converged when the relative cost gap is below TOL")
-    timeout: float = flag(600.0, "--timeout", "time budget per run", metavar="S")
+    tol: float = flag(1e-6, "--tol", "converged when the relative cost gap is below TOL", parse=positive)
+    timeout: float = flag(600.0, "--timeout", "time budget per run", metavar="S", parse=positive)
     gn_method: str = flag("two-level", "--gn-method", "the gauss-newton method of the dataset runs and teams "
                           "(block: barrier-free updates)", choices=METHODS)
     rate: float | None = flag(None, "--rate", "agent update rate (default: 100 for block, 0 = as fast as "

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.arguments import non_negative, positive, positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.runtime.settings import AgentSettings, FaultSettings
 from swarmpose.tools.launch.spawn import SpawnOptions, spawn
@@ -43,11 +44,11 @@ CASES: tuple[tuple[str, dict[str, Any], list[dict[str, Any]] | None], ...] = (
 class FaultsBench:
     """``bench faults``: the team size, scenario seed, agent rate, tolerance and budget per case."""
 
-    agents: int = flag(20, "--agents", "team size (random-geometric)")
+    agents: int = flag(20, "--agents", "team size (random-geometric)", parse=positive_int)
     seed: int = flag(3, "--seed", "seed of the scenario and of the injected faults")
-    rate: float = flag(50.0, "--rate", "agent rate", metavar="HZ")
-    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
-    timeout: float = flag(240.0, "--timeout", "time budget per case", metavar="S")
+    rate: float = flag(50.0, "--rate", "agent rate", metavar="HZ", parse=non_negative)
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
+    timeout: float = flag(240.0, "--timeout", "time budget per case", metavar="S", parse=positive)
 
 
 def _case(path: Path, workdir: Path, name: str, faults_set: dict[str, Any], schedule: list[dict[str, Any]] | None,

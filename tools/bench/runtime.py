@@ -24,6 +24,7 @@ import numpy as np
 from swarmpose.consensus.problem import build_problem
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import bytes_received, cpu_seconds, messages_per_s, pss_mib
@@ -51,8 +52,8 @@ class RuntimeBench:
     seed: int = flag(1, "--seed", "seed of the random-geometric scenarios")
     rate: str = flag("auto", "--rate", "agent rate in Hz, or auto: min(100, 500/agents) Hz, what a 2-core machine "
                      "sustains", metavar="HZ|auto")
-    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
-    timeout: float = flag(300.0, "--timeout", "time budget per team size", metavar="S")
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
+    timeout: float = flag(300.0, "--timeout", "time budget per team size", metavar="S", parse=positive)
     lease_ms: int = flag(5000, "--lease-ms", "Zenoh link lease of router, agents and observer; 1000 expires on a "
                          "saturated 2-core host")
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from swarmpose.consensus.problem import build_problem
 from swarmpose.problem.graph import laplacian_extremes
+from swarmpose.runtime.arguments import positive, positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.scenarios.generators import PAPER_NOISE_R_DEG, PAPER_NOISE_T, paper_ring, random_geometric
 from swarmpose.tools.simulation.consensus import error_to_truth, run_sync
@@ -30,14 +31,14 @@ STUDIES = ("scale", "accuracy")
 class SimulateBench:
     """``bench simulate``: the scale run's team and stopping rule, and the accuracy table's seeds."""
 
-    agents: int = flag(1000, "--agents", "scale: number of agents")
+    agents: int = flag(1000, "--agents", "scale: number of agents", parse=positive_int)
     seed: int = flag(0, "--seed", "scale: scenario seed")
     spread: float = flag(20.0, "--spread", "scale: orientations within DEG of a common frame for rotation/pose "
                          "(0 = uniform)", metavar="DEG")
     modes: str = flag("translation,rotation,pose", "--modes", "scale: comma-separated modes")
-    tol: float = flag(1e-6, "--tol", "scale: relative distance to reach")
-    steps: int = flag(20000, "--steps", "scale: iteration budget")
-    seeds: int = flag(20, "--seeds", "accuracy: seeds per row")
+    tol: float = flag(1e-6, "--tol", "scale: relative distance to reach", parse=positive)
+    steps: int = flag(20000, "--steps", "scale: iteration budget", parse=positive_int)
+    seeds: int = flag(20, "--seeds", "accuracy: seeds per row", parse=positive_int)
 
 
 def scale(agents: int, seed: int, spread: float | None, modes: list[str], tol: float, steps: int) -> dict[str, Any]:

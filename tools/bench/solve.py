@@ -1,6 +1,6 @@
 """``swarmpose bench solve``: the centralized solvers against GTSAM on the shared datasets.
 
-For each g2o file, in this one process: wall time (median of ``--repeat`` runs, the methods
+For each g2o file, in this one process: wall time (median of ``--repeats`` runs, the methods
 taking turns so that a change of machine load affects them alike) and cost f of the
 chordal initialisation, chordal + RS, and chordal + RS + PS (read excluded, everything else
 included), the iteration counts next to the paper's Table II (also with the linearisation (52)
@@ -33,6 +33,7 @@ from swarmpose.pgo.linearise import LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.structure import structural_parameter
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.runtime.arguments import positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.formats.g2o import read_g2o
@@ -63,9 +64,9 @@ class SolveBench:
     """``bench solve``: the folder of g2o files, repeats, whether to run GTSAM, and the ā grid's side."""
 
     datasets: str = flag(str(DEFAULT_DATASETS_DIR), "--datasets", "folder of .g2o files", metavar="DIR")
-    repeat: int = flag(3, "--repeat", "timed runs per method, median reported")
+    repeats: int = flag(3, "--repeats", "timed runs per method, median reported", parse=positive_int)
     no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
-    grid: int = flag(100, "--grid", "side of the grid graph for the ā timing (100: n = 10⁴)")
+    grid: int = flag(100, "--grid", "side of the grid graph for the ā timing (100: n = 10⁴)", parse=positive_int)
 
 
 def _peak_reset() -> bool:
@@ -230,13 +231,19 @@ def table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def bench_solve(options: SolveBench) -> dict[str, Any]:
-    """Every g2o file of the folder (:func:`bench_file`) and the ā timing of a grid."""
+def bench_solve(options: SolveBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Every g2o file of the folder (:func:`bench_file`) and the ā timing of a grid; ``progress(row)``
+    after each file (its time and cost figures)."""
     folder = Path(options.datasets)
     files = sorted(folder.glob("*.g2o")) if folder.is_dir() else []
     if not files:
         raise SwarmposeError(f"no .g2o files in {folder}")
     use_gtsam = not options.no_gtsam and importlib.util.find_spec("gtsam") is not None
-    rows = [bench_file(path, max(1, options.repeat), use_gtsam) for path in files]
-    return {"repeat": options.repeat, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
+    rows = []
+    for path in files:
+        rows.append(bench_file(path, options.repeats, use_gtsam))
+        if progress is not None:
+            progress({"file": path.name, "rs+ps_s": rows[-1]["rs+ps"]["time_s"], "cost": rows[-1]["rs+ps"]["cost"],
+                      "gtsam_s": rows[-1].get("gtsam", {}).get("time_s")})
+    return {"repeats": options.repeats, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
             "structure_grid": grid_structure(options.grid)}

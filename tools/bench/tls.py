@@ -26,6 +26,7 @@ from typing import Any
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario
+from swarmpose.runtime.arguments import non_negative, positive, positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import cpu_seconds, messages_per_s
 from swarmpose.tools.deployment.inventory import SecuritySpec
@@ -57,12 +58,12 @@ def _cpu_seconds(pids: list[int]) -> float:
 class TlsBench:
     """``bench tls``: team size, scenario seed, agent rate, repeats, tolerance and budget per run."""
 
-    agents: int = flag(20, "--agents", "team size (random-geometric)")
+    agents: int = flag(20, "--agents", "team size (random-geometric)", parse=positive_int)
     seed: int = flag(3, "--seed", "seed of the scenario")
-    rate: float = flag(100.0, "--rate", "agents' rate; 0 = as fast as possible", metavar="HZ")
-    repeats: int = flag(3, "--repeats", "runs of each variant, in alternation (medians reported)")
-    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL")
-    timeout: float = flag(120.0, "--timeout", "time budget per run", metavar="S")
+    rate: float = flag(100.0, "--rate", "agents' rate; 0 = as fast as possible", metavar="HZ", parse=non_negative)
+    repeats: int = flag(3, "--repeats", "runs of each variant, in alternation (medians reported)", parse=positive_int)
+    tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
+    timeout: float = flag(120.0, "--timeout", "time budget per run", metavar="S", parse=positive)
 
 
 def run_once(scenario: Scenario, security: SecuritySpec, workdir: Path, rate: float, tol: float,

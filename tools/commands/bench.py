@@ -9,6 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from swarmpose.runtime.arguments import output_file
 from swarmpose.runtime.flags import add_flags, from_namespace
 from swarmpose.tools.bench.distributed import DistributedBench, bench_distributed
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
@@ -38,7 +39,8 @@ def _team_bench(name: str, help: str, options: type, run: Callable[..., dict[str
     def register(sub: argparse._SubParsersAction) -> None:
         p = sub.add_parser(name, help=help)
         add_flags(p, options)
-        p.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON (default: stdout)")
+        p.add_argument("--json", default=None, metavar="PATH", type=output_file,
+                       help="write the figures as JSON (default: standard output)")
 
         def execute(args: argparse.Namespace) -> int:
             doc = run(from_namespace(options, args), _progress)
@@ -86,7 +88,7 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _solve(args: argparse.Namespace) -> int:
-    doc = bench_solve(from_namespace(SolveBench, args))
+    doc = bench_solve(from_namespace(SolveBench, args), progress=_progress)
     grid = doc["structure_grid"]
     print(table(doc["datasets"]))
     print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
@@ -104,9 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     sim = bench_sub.add_parser("simulate", help="consensus simulator: 1000-agent scale run, or error-to-truth table")
     sim.add_argument("study", choices=STUDIES, help="scale: the large synchronous runs; accuracy: error to truth")
     add_flags(sim, SimulateBench)
-    sim.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON")
+    sim.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     sim.set_defaults(func=_simulate)
     solve = bench_sub.add_parser("solve", help="centralized solvers (chordal, RS, RS+PS) against GTSAM on g2o datasets")
     add_flags(solve, SolveBench)
-    solve.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON")
+    solve.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     solve.set_defaults(func=_solve)

@@ -4,22 +4,24 @@
 from __future__ import annotations
 
 import argparse
-import json
 
+from swarmpose.runtime.arguments import output_file
+from swarmpose.tools.commands.observe import write_report
 from swarmpose.tools.evaluation.describe import describe
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="describe a g2o or scenario file")
     p.add_argument("file", help="a .g2o file or a scenario .json file")
-    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--json", default=None, metavar="PATH", type=output_file,
+                   help="write the facts as JSON to PATH (- for standard output, instead of the text)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
     facts = describe(args.file)
-    if args.json:
-        print(json.dumps(facts, indent=2))
+    write_report(args.json, facts)
+    if args.json == "-":
         return 0
     deg = facts["degree"]
     lines = [

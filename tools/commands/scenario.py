@@ -7,6 +7,7 @@ import argparse
 from swarmpose.errors import SwarmposeError
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.scenario import load_scenario, save_scenario
+from swarmpose.runtime.arguments import non_negative, output_dir, output_file, positive, positive_int
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.scenarios import generators
 from swarmpose.tools.scenarios.perturb import perturb
@@ -25,9 +26,9 @@ The output holds the new edges and a VERTEX guess chained along them (odometry f
 
 
 def _add_noise_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--noise-t", type=float, default=generators.PAPER_NOISE_T, metavar="SIGMA",
+    p.add_argument("--noise-t", type=non_negative, default=generators.PAPER_NOISE_T, metavar="SIGMA",
                    help="translation noise std per axis, metres (default √0.1, the paper's 0.1·I m²)")
-    p.add_argument("--noise-r", type=float, default=generators.PAPER_NOISE_R_DEG, metavar="DEG",
+    p.add_argument("--noise-r", type=non_negative, default=generators.PAPER_NOISE_R_DEG, metavar="DEG",
                    help="rotation noise std per axis, degrees (default √10, the paper's 10·I deg²)")
 
 
@@ -37,39 +38,41 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     make = scen.add_parser("make", help="generate a seeded scenario")
     make.add_argument("kind", choices=["paper-ring", "grid", "random-geometric"], help="the generator")
-    make.add_argument("--agents", type=int, default=5,
+    make.add_argument("--agents", type=positive_int, default=5,
                       help="number of agents (grid: width×height from --width/--height)")
-    make.add_argument("--width", type=int, default=None, help="grid width (default: √agents rounded)")
-    make.add_argument("--height", type=int, default=None, help="grid height (default: agents / width)")
-    make.add_argument("--radius", type=float, default=None, help="random-geometric connection radius, metres")
+    make.add_argument("--width", type=positive_int, default=None, help="grid width (default: √agents rounded)")
+    make.add_argument("--height", type=positive_int, default=None, help="grid height (default: agents / width)")
+    make.add_argument("--radius", type=positive, default=None, help="random-geometric connection radius, metres")
     make.add_argument("--seed", type=int, default=0, help="seed of every random draw (a seed reproduces the file)")
     make.add_argument("--dimension", type=int, choices=[2, 3], default=3, help="3-D, or the planar (yaw) variant")
-    make.add_argument("--spread", type=float, default=None, metavar="DEG",
+    make.add_argument("--spread", type=non_negative, default=None, metavar="DEG",
                       help="orientations within DEG of a common frame (default: uniform on SO(3))")
     _add_noise_options(make)
-    make.add_argument("--out", required=True, help="scenario file to write")
+    make.add_argument("--out", required=True, type=output_file, help="scenario file to write")
     make.set_defaults(func=_make)
 
     conv = scen.add_parser("from-g2o", help="a scenario from a g2o file (one agent per vertex, or --agents K blocks)")
     conv.add_argument("file", help="g2o file")
-    conv.add_argument("--agents", type=int, default=None, metavar="K",
+    conv.add_argument("--agents", type=positive_int, default=None, metavar="K",
                       help="split the poses into K contiguous blocks, one robot-trajectory agent each")
-    conv.add_argument("--out", required=True, help="scenario file to write")
+    conv.add_argument("--out", required=True, type=output_file, help="scenario file to write")
     conv.set_defaults(func=_from_g2o)
 
     split = scen.add_parser("split", help="write one per-agent file (what that agent knows) per agent")
     split.add_argument("scenario", help="scenario .json file")
-    split.add_argument("--out", required=True, metavar="DIR", help="directory for agent-<id>.json files")
+    split.add_argument("--out-dir", required=True, metavar="DIR", type=output_dir,
+                       help="folder for the agent-<id>.json files (made if needed)")
     split.set_defaults(func=_split)
 
     p = scen.add_parser("perturb", help="write a noisy variant of a g2o file (η-scaling (58)/(59), or isotropic noise)",
                         description=PERTURB_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("file", help="g2o file to perturb")
-    p.add_argument("--out", required=True, metavar="NOISY.g2o", help="where to write the noisy graph")
+    p.add_argument("--out", required=True, metavar="NOISY.g2o", type=output_file, help="where to write the noisy graph")
     p.add_argument("--reference", metavar="SOL.g2o", help="reference solution (VERTEX lines, same vertex ids)")
-    p.add_argument("--eta", type=float, help="noise factor η of (58)/(59)")
-    p.add_argument("--rot-noise-deg", type=float, metavar="D", help="per-axis std of the rotation noise, degrees")
-    p.add_argument("--trans-noise", type=float, metavar="SIGMA", help="std of the translation noise, per axis")
+    p.add_argument("--eta", type=non_negative, help="noise factor η of (58)/(59)")
+    p.add_argument("--rot-noise-deg", type=non_negative, metavar="D",
+                   help="per-axis std of the rotation noise, degrees")
+    p.add_argument("--trans-noise", type=non_negative, metavar="SIGMA", help="std of the translation noise, per axis")
     p.add_argument("--seed", type=int, default=0, help="random seed of the isotropic noise (default 0)")
     p.add_argument("--weights", choices=("noise", "keep"), default="noise",
                    help="isotropic noise: information from the noise levels (default) or the file's")
@@ -106,8 +109,8 @@ def _from_g2o(args: argparse.Namespace) -> int:
 
 def _split(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    written = split_scenario(scenario, args.out)
-    print(f"wrote {len(written)} agent files to {args.out} ({scenario.name}, ids {scenario.agents()[0]}.."
+    written = split_scenario(scenario, args.out_dir)
+    print(f"wrote {len(written)} agent files to {args.out_dir} ({scenario.name}, ids {scenario.agents()[0]}.."
           f"{scenario.agents()[-1]})")
     return 0
 

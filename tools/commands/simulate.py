@@ -1,27 +1,32 @@
 """``swarmpose simulate SCENARIO``: run a team in-process and judge it (:func:`swarmpose.tools.simulation.simulate`).
 
-Exit codes: 0 converged; 2 inconsistent measurements or diverged; 3 not converged within
-``--steps`` (consistent, just slow).
+Exit codes: 0 converged; 3 not converged within ``--steps`` (consistent, just slow); 4 inconsistent
+measurements or diverged.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-from pathlib import Path
 from typing import Any
 
 from swarmpose.problem.scenario import load_scenario
+from swarmpose.runtime.arguments import output_file
 from swarmpose.runtime.flags import add_flags, from_namespace
+from swarmpose.tools.commands.observe import write_report
+from swarmpose.tools.progress import Progress
 from swarmpose.tools.simulation import SimulateOptions, simulate
 from swarmpose.tools.simulation.events import AsyncOptions
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("simulate", help="run the consensus estimator in-process (sync or async) against Theorem 3")
+    p = sub.add_parser("simulate", help="run a team in-process (consensus: sync or async, against Theorem 3; "
+                       "gauss-newton: against the centralized optimum)", epilog=EXIT_CODES_EPILOG)
     p.add_argument("scenario", help="scenario .json file")
     add_flags(p, SimulateOptions)
-    p.add_argument("--json", default=None, metavar="PATH", help="write the full report as JSON")
+    p.add_argument("--json", default=None, metavar="PATH", type=output_file,
+                   help="write the full report as JSON to PATH (- for standard output)")
+    p.add_argument("--quiet", action="store_true", help="no progress on standard error")
     add_flags(p, AsyncOptions)
     p.set_defaults(func=_run)
 
@@ -29,10 +34,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     options = from_namespace(SimulateOptions, args, asynchronous=from_namespace(AsyncOptions, args))
-    result = simulate(scenario, options, source=args.scenario)
+    progress = Progress(quiet=args.quiet)
+    try:
+        result = simulate(scenario, options, source=args.scenario, progress=progress.update)
+    finally:
+        progress.close()
     doc = result.report
-    if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+    write_report(args.json, doc)
+    if args.json == "-":
+        return result.exit_code
     if options.estimator == "gauss-newton":
         _print_gauss_newton(doc)
     else:

@@ -8,13 +8,9 @@ EDGE_SE2), optionally the structural parameter ā; writes the optimised poses as
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.pgo.cost import FULL, ISOTROPIC
@@ -24,22 +20,11 @@ from swarmpose.pgo.ps import COST_THRESHOLD
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.pgo.structure import structural_parameter
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.runtime.arguments import non_negative, output_file, positive_int
+from swarmpose.tools.commands.observe import text_printer, write_report
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.tum import write_tum
-
-
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not np.isfinite(value) or value < 0.0:
-        raise argparse.ArgumentTypeError(f"must be a finite number ≥ 0, got {text}")
-    return value
-
-
-def _positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer ≥ 1, got {text}")
-    return value
+from swarmpose.tools.progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -57,17 +42,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--information", choices=(ISOTROPIC, FULL), default=ISOTROPIC,
         help="isotropic: SE-Sync scalar weights, minimises f (default); full: the 6×6/3×3 information (Appendix A)",
     )
-    p.add_argument("--out", metavar="SOL.g2o", help="write the solution: VERTEX lines and the original edges")
-    p.add_argument("--tum", metavar="TRAJ.txt",
+    p.add_argument("--out", metavar="SOL.g2o", type=output_file,
+                   help="write the solution: VERTEX lines and the original edges")
+    p.add_argument("--tum", metavar="TRAJ.txt", type=output_file,
                    help="write the solution as a TUM trajectory (index tx ty tz qx qy qz qw)")
-    p.add_argument("--json", metavar="PATH", help="write the report as JSON")
+    p.add_argument("--json", metavar="PATH", type=output_file,
+                   help="write the report as JSON to PATH (- for standard output)")
+    p.add_argument("--quiet", action="store_true", help="no progress on standard error")
     p.add_argument(
         "--structure", nargs="?", const="equal", choices=("equal", "weighted"),
         help="also compute the structural parameter ā: equal weights (47, default) or κ weights (46)",
     )
-    p.add_argument("--max-iterations", type=_positive_int, default=MAX_ITERATIONS, help="itr_max of RS and PS (100)")
-    p.add_argument("--delta-threshold", type=_non_negative, default=DELTA_THRESHOLD, help="δ_th of RS and PS (1e-7)")
-    p.add_argument("--cost-threshold", type=_non_negative, default=COST_THRESHOLD, help="cost_th of PS (1e-7)")
+    p.add_argument("--max-iterations", type=positive_int, default=MAX_ITERATIONS, help="itr_max of RS and PS (100)")
+    p.add_argument("--delta-threshold", type=non_negative, default=DELTA_THRESHOLD, help="δ_th of RS and PS (1e-7)")
+    p.add_argument("--cost-threshold", type=non_negative, default=COST_THRESHOLD, help="cost_th of PS (1e-7)")
     p.add_argument(
         "--lever", choices=(LEVER_ESTIMATE, LEVER_MEASUREMENT), default=LEVER_ESTIMATE,
         help="PS linearisation of the translation term: estimate (of eq. 10, default) "
@@ -108,25 +96,32 @@ def _write(path: str, writer: Callable[..., object], *args: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    progress = Progress(quiet=args.quiet)
+    progress.update(f"reading {args.file}", force=True)
     start = time.perf_counter()
     graph = read_g2o(args.file)
     read_s = time.perf_counter() - start
-    solution = solve(
-        graph, args.method, args.init, args.information, args.delta_threshold, args.cost_threshold,
-        args.max_iterations, args.lever, source=args.file,
-    )
+    progress.update(f"solving {args.file} (n = {graph.n}, m = {graph.m}): {args.method} from {args.init}", force=True)
+    try:
+        solution = solve(
+            graph, args.method, args.init, args.information, args.delta_threshold, args.cost_threshold,
+            args.max_iterations, args.lever, source=args.file,
+        )
+    finally:
+        progress.close()
+    say = text_printer(args)
     out = report(graph, solution, args.file, read_s)
     name = "f" if solution.information == ISOTROPIC else "F"
-    print(f"{args.file}: {graph.dimension}-D, n={graph.n}, m={graph.m}, {solution.method} from {solution.init}")
-    print(
+    say(f"{args.file}: {graph.dimension}-D, n={graph.n}, m={graph.m}, {solution.method} from {solution.init}")
+    say(
         f"  {name} = {solution.cost.total:.10g} (rotation {solution.cost.rotation:.6g}, translation "
         f"{solution.cost.translation:.6g}); start {solution.initial_cost.total:.6g}"
         + (f"; f = {solution.sesync.total:.10g}" if solution.information == FULL else "")
     )
     state = "converged" if solution.converged else "stopped at itr_max"
-    print(f"  iterations: rs {solution.iterations['rs']}, ps {solution.iterations['ps']} ({state})")
+    say(f"  iterations: rs {solution.iterations['rs']}, ps {solution.iterations['ps']} ({state})")
     times = out["time_s"]
-    print("  time: " + ", ".join(f"{k} {v:.3f} s" for k, v in times.items()))
+    say("  time: " + ", ".join(f"{k} {v:.3f} s" for k, v in times.items()))
     if args.structure:
         mark = time.perf_counter()
         structure = structural_parameter(graph, None if args.structure == "equal" else graph.kappa)
@@ -134,13 +129,13 @@ def run(args: argparse.Namespace) -> int:
         vertex = int(structure.vertex if graph.ids is None else graph.ids[structure.vertex])
         out["structure"] = {"abar": structure.abar, "vertex": vertex, "weights": structure.weights, "time_s": seconds}
         label = "equal weights, (47)" if structure.weights == "equal" else "κ weights, (46)"
-        print(f"  structure: ā = {structure.abar:.6g} ({label}; at vertex {vertex}; {seconds:.3f} s)")
+        say(f"  structure: ā = {structure.abar:.6g} ({label}; at vertex {vertex}; {seconds:.3f} s)")
     if args.out:
         _write(args.out, write_g2o, graph, solution.t, solution.R)
-        print(f"  wrote {args.out}")
+        say(f"  wrote {args.out}")
     if args.tum:
         _write(args.tum, write_tum, graph, solution.t, solution.R)
-        print(f"  wrote {args.tum}")
+        say(f"  wrote {args.tum}")
     if args.json:
-        _write(args.json, lambda path, text: Path(path).write_text(text), json.dumps(out, indent=2) + "\n")
+        _write(args.json, write_report, out)
     return 0

@@ -8,7 +8,7 @@ child, an exception — every child it started is stopped before it returns.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from swarmpose.errors import SwarmposeError
@@ -75,9 +75,11 @@ class FaultRunner:
 
 
 def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard: bool = False,
-          before_stop: Callable[[ProcessGroup, dict], None] | None = None) -> TeamResult:
+          before_stop: Callable[[ProcessGroup, dict], None] | None = None,
+          on_tick: Sequence[Callable[[Observer], None]] = ()) -> TeamResult:
     """Start the team of ``scenario_path``, observe it to a verdict, stop it.
 
+    ``on_tick`` run with the observer after each of its polls (progress, recorders);
     ``before_stop(group, report)`` runs after the verdict while every child still runs
     (benchmarks sample the children's CPU time and memory there).  Raises :class:`TeamAborted`
     (after stopping everything) when a child crashed.
@@ -112,7 +114,8 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
-        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=faults.tick, hold=faults.running)
+        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=[faults.tick, *on_tick],
+                         hold=faults.running)
         result.report["logs"] = str(group.log_dir)
         result.report["faults_applied"] = faults.applied
         if before_stop is not None:

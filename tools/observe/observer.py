@@ -24,6 +24,7 @@ from swarmpose.families import Judge
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import Security
 from swarmpose.tools.evaluation.truth import team_error_to_truth
+from swarmpose.tools.formats.poses import finite_pose_entries
 from swarmpose.tools.observe.feed import TeamFeed
 
 STATUS_PERIOD_S = 0.5
@@ -106,6 +107,17 @@ def iteration_stats(status: Mapping[int, dict[str, Any]]) -> dict[str, float | N
 
 def log10_or_nan(value: float | None) -> float:
     return math.log10(value) if value and value > 0 else float("nan")
+
+
+def _pose_report(judge: Judge, estimates: Mapping[int, Any]) -> list[dict[str, Any]]:
+    """The report's ``poses``; empty for a diverged team whose estimates (finite, so the wire admitted
+    them, but up to ~1e308) give no rotations — the report must still be written."""
+    with np.errstate(all="ignore"):
+        try:
+            t, R = judge.poses(estimates)
+        except np.linalg.LinAlgError:
+            return []
+    return finite_pose_entries(judge.pose_ids, judge.owner, t, R)
 
 
 class Observer:
@@ -279,6 +291,7 @@ class Observer:
             "consistency": judge.violation if judge else None,
             "drift": judge.drift if judge and not judge.consistent else None,
             "drift_measured_per_s": self.measured_drift() if judge and not judge.consistent else None,
+            "poses": [],
             "estimates": judge.estimates_report(self.estimates) if judge else [],
             "estimator": judge.kind if judge else None,
             "equilibrium": None,
@@ -289,6 +302,7 @@ class Observer:
                                 "inc": s.get("inc")} for a, s in sorted(status.items())},
         }
         if judge is not None and set(ids) <= self.estimates.keys():
+            out["poses"] = _pose_report(judge, self.estimates)
             out["equilibrium"] = judge.reference_report(self.estimates)
             out["error_to_truth"] = team_error_to_truth(judge, self.estimates)
             out.update(judge.extra_report(self.estimates))

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from swarmpose import families
 from swarmpose.problem.scenario import load_scenario
@@ -14,11 +15,12 @@ from swarmpose.tools.verdicts import EXIT_BY_VERDICT, TeamResult
 
 
 def observe(options: ObserveOptions, dashboard: bool = False, abort: Callable[[], str | None] | None = None,
-            on_tick: Callable[[Observer], None] | None = None, hold: Callable[[], bool] | None = None) -> TeamResult:
+            on_tick: Sequence[Callable[[Observer], None]] = (), hold: Callable[[], bool] | None = None) -> TeamResult:
     """Observe the team in ``options.namespace`` until a verdict (or ``abort()`` returns a reason).
 
-    ``on_tick(observer)`` runs every poll; while ``hold()`` is true a convergence verdict is held
-    back; ``dashboard`` shows the live terminal view.  The exit code is the verdict's
+    Each of ``on_tick`` runs with the observer after every poll (progress lines, fault schedules,
+    recorders); while ``hold()`` is true a convergence verdict is held back; ``dashboard`` shows
+    the live terminal view.  The exit code is the verdict's
     (:data:`~swarmpose.tools.verdicts.EXIT_BY_VERDICT`), 1 when aborted; the report has
     ``aborted`` then.
     """
@@ -38,8 +40,8 @@ def observe(options: ObserveOptions, dashboard: bool = False, abort: Callable[[]
         try:
             while verdict is None:
                 verdict = observer.poll()
-                if on_tick is not None:
-                    on_tick(observer)
+                for tick in on_tick:
+                    tick(observer)
                 if live is not None:
                     live.update(observer.snapshot())
                 if abort is not None and verdict is None:
@@ -59,11 +61,35 @@ def observe(options: ObserveOptions, dashboard: bool = False, abort: Callable[[]
     return TeamResult(EXIT_BY_VERDICT.get(verdict or "", 1), report)
 
 
-def summary_line(report: dict) -> str:
-    """One line: verdict, distance, agents, wall time, iterations."""
+def _measure(report: dict[str, Any]) -> str:
+    """The figure a team is judged by: its distance to the equilibrium, or a cost gap to the optimum."""
+    value = report.get("distance_to_equilibrium")
+    if not isinstance(value, float):
+        return "distance n/a"
+    if report.get("estimator") == "gauss-newton":
+        note = " (≤ 0: at the centralized optimum)" if value <= 0 else ""
+        return f"relative cost gap {value:.2e}{note}"
+    return f"distance {value:.2e}"
+
+
+def summary_line(report: dict[str, Any]) -> str:
+    """One line: verdict, distance (or cost gap), agents, wall time, iterations."""
     it = report.get("iterations", {})
-    dist = report.get("distance_to_equilibrium")
-    dist_s = f"{dist:.2e}" if isinstance(dist, float) else "n/a"
-    return (f"{report.get('verdict') or report.get('aborted', 'stopped')}: distance {dist_s}, "
+    iterations = ("n/a" if it.get("median") is None else
+                  f"{it.get('min')}/{it.get('median'):g}/{it.get('max')} (min/median/max)")
+    return (f"{report.get('verdict') or report.get('aborted', 'stopped')}: {_measure(report)}, "
             f"{report.get('alive')}/{report.get('agents')} alive, {report.get('wall_s', 0):.2f} s, "
-            f"iterations {it.get('min')}/{it.get('median')}/{it.get('max')} (min/median/max)")
+            f"iterations {iterations}")
+
+
+def status_line(observer: Observer) -> str:
+    """The live progress of an observation: time, agents alive, what it is doing or the distance."""
+    judge = observer.judge
+    alive = len(observer.feed.alive_now())
+    if judge is None:
+        return f"{observer.elapsed():6.1f} s  {alive} alive  {observer.diagnosis()}"
+    label = "gap" if judge.kind == "gauss-newton" else "distance"
+    value = "…" if observer.distance is None else f"{observer.distance:.2e}"
+    ks = [int(s["k"]) for s in observer.feed.status.values() if isinstance(s.get("k"), int)]
+    median = f", iteration {sorted(ks)[len(ks) // 2]}" if ks else ""
+    return f"{observer.elapsed():6.1f} s  {alive}/{len(judge.agents)} alive  {label} {value}{median}"

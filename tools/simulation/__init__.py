@@ -14,8 +14,9 @@ from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_
 from swarmpose.consensus.problem import build_problem
 from swarmpose.gauss_newton.options import INITS, METHODS
 from swarmpose.problem.scenario import Scenario
+from swarmpose.runtime.arguments import positive, positive_int
 from swarmpose.runtime.flags import flag
-from swarmpose.tools.simulation.consensus import SCHEDULES, run_async, run_sync
+from swarmpose.tools.simulation.consensus import SCHEDULES, ProgressFn, run_async, run_sync
 from swarmpose.tools.simulation.events import AsyncOptions
 from swarmpose.tools.simulation.gauss_newton import SCHEDULES as GN_SCHEDULES
 from swarmpose.tools.simulation.reports import consensus_report, gauss_newton_report, two_level_report
@@ -41,32 +42,34 @@ class SimulateOptions:
     schedule: str = flag("sync", "--schedule", "sync: every agent steps from the same state; async: the event "
                          "simulation of the asynchronous flags", choices=SCHEDULES)
     steps: int = flag(10000, "--steps", "maximum iterations (sync: steps; async: time units, ~one update per "
-                      "agent each; gauss-newton: rounds)", metavar="N")
-    tol: float = flag(1e-9, "--tol", "relative distance to the equilibrium that counts as converged")
-    step_size: float | None = flag(None, "--step-size", "Euler step ε (default 1/(2·d_max))", metavar="EPS")
+                      "agent each; gauss-newton: rounds)", metavar="N", parse=positive_int)
+    tol: float = flag(1e-9, "--tol", "relative distance to the equilibrium that counts as converged", parse=positive)
+    step_size: float | None = flag(None, "--step-size", "Euler step ε (default 1/(2·d_max))", metavar="EPS",
+                                   parse=positive)
     gn_schedule: str = flag("gauss-seidel", "--gn-schedule", "order of the block updates (asynchronous: random "
                             "order, stale values)", choices=GN_SCHEDULES, group=GN)
     gn_init: str = flag("chordal", "--gn-init", "distributed chordal start, or the scenario's initial estimate",
                         choices=INITS, group=GN)
     gn_method: str = flag("block", "--gn-method", "block updates (--gn-schedule applies) or two-level: lock-step "
                           "PS with two-level CG (--drop applies)", choices=METHODS, group=GN)
-    gap: float = flag(1e-6, "--gap", "converged when the relative cost gap is below GAP", group=GN)
+    gap: float = flag(1e-6, "--gap", "converged when the relative cost gap is below GAP", group=GN, parse=positive)
     asynchronous: AsyncOptions = field(default_factory=AsyncOptions)
 
 
-def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(),
-             source: str = "<scenario>") -> TeamResult:
+def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), source: str = "<scenario>",
+             progress: ProgressFn | None = None) -> TeamResult:
     """Run ``scenario``'s team in-process with ``options`` and judge it (``source`` names it in the report).
 
     Exit codes: 0 converged; 2 inconsistent measurements or diverged; 3 not converged within
-    ``steps`` (consistent, just slow)."""
+    ``steps`` (consistent, just slow).  ``progress(text)`` is told how the run goes, now and then."""
     if options.estimator == "gauss-newton":
-        return _simulate_gauss_newton(scenario, options)
+        return _simulate_gauss_newton(scenario, options, progress)
     problem = build_problem(scenario, options.mode, options.consistency, options.translation_law)
     if options.schedule == "sync":
-        run = run_sync(problem, options.step_size, options.steps, options.tol)
+        run = run_sync(problem, options.step_size, options.steps, options.tol, progress=progress)
     else:
-        run = run_async(problem, options.step_size, options.steps, options.tol, options.asynchronous)
+        run = run_async(problem, options.step_size, options.steps, options.tol, options.asynchronous,
+                        progress=progress)
     report = consensus_report(problem, run, source, options.steps, scenario.measurements)
     if run.converged:
         code = EXIT_CONVERGED
@@ -77,11 +80,12 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(),
     return TeamResult(code, report)
 
 
-def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions) -> TeamResult:
+def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progress: ProgressFn | None) -> TeamResult:
     a = options.asynchronous
     if options.gn_method == "two-level":
-        report = two_level_report(scenario, init=options.gn_init, gap=options.gap, drop=a.drop, seed=a.seed)
+        report = two_level_report(scenario, init=options.gn_init, gap=options.gap, drop=a.drop, seed=a.seed,
+                                  progress=progress)
     else:
         report = gauss_newton_report(scenario, schedule=options.gn_schedule, init=options.gn_init,
-                                     max_rounds=options.steps, gap=options.gap, async_options=a)
+                                     max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress)
     return TeamResult(EXIT_CONVERGED if report["converged"] else EXIT_TIMEOUT, report)

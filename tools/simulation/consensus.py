@@ -19,6 +19,7 @@ iteration.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,9 +76,15 @@ def _left_domain(x: np.ndarray) -> bool:
     return x.shape[1] == 3 and bool(np.linalg.norm(x, axis=1).max() >= TWO_PI)
 
 
+# Reports how a run goes, now and then: text for a progress line (swarmpose.tools.progress).
+ProgressFn = Callable[[str], None]
+
+
 class _Recorder:
-    def __init__(self, problem: Problem, tol: float, mean_preserving: bool, record: bool) -> None:
+    def __init__(self, problem: Problem, tol: float, mean_preserving: bool, record: bool,
+                 progress: ProgressFn | None = None) -> None:
         self.problem, self.tol, self.mean_preserving, self.record = problem, tol, mean_preserving, record
+        self.progress = progress
         self.history: list[tuple[int, float]] = []
         self.mean_t: list[np.ndarray] = []
         self.mean_x: list[np.ndarray] = []
@@ -92,6 +99,8 @@ class _Recorder:
         ev = evaluate(self.problem, t, x, self.mean_preserving)
         self.last = ev
         self.history.append((k, ev.distance))
+        if self.progress is not None:
+            self.progress(f"iteration {k}: relative distance {ev.distance:.2e}")
         self.mean_t.append(t.mean(axis=0))
         self.mean_x.append(x.mean(axis=0))
         if self.record:
@@ -116,7 +125,8 @@ def _per_agent_step(problem: Problem, t: np.ndarray, x: np.ndarray, eps: float) 
 
 
 def run_sync(problem: Problem, eps: float | None = None, steps: int = 10000, tol: float = 1e-9,
-             per_agent: bool = False, record: bool = False, check_every: int | None = None) -> Run:
+             per_agent: bool = False, record: bool = False, check_every: int | None = None,
+             progress: ProgressFn | None = None) -> Run:
     """Synchronous Euler iteration until the relative distance to Theorem 3 is ≤ ``tol``.
 
     The distance is evaluated every ``check_every`` steps (default: every step up to
@@ -128,7 +138,7 @@ def run_sync(problem: Problem, eps: float | None = None, steps: int = 10000, tol
     if check_every is None:
         check_every = 1 if problem.n <= CHECK_EVERY_STEP_MAX_N else 10
     start = time.perf_counter()
-    rec = _Recorder(problem, tol, True, record)
+    rec = _Recorder(problem, tol, True, record, progress)
     t, x = problem.t0.copy(), problem.x0.copy()
     converged, diverged = rec.observe(0, t, x)
     k = 0
@@ -144,7 +154,8 @@ def run_sync(problem: Problem, eps: float | None = None, steps: int = 10000, tol
 
 
 def run_async(problem: Problem, eps: float | None = None, steps: int = 10000, tol: float = 1e-9,
-              options: AsyncOptions = AsyncOptions(), record: bool = False) -> Run:
+              options: AsyncOptions = AsyncOptions(), record: bool = False,
+              progress: ProgressFn | None = None) -> Run:
     """Asynchronous event simulation (:mod:`.events`) for up to ``steps`` time units: each update uses
     the latest values an agent has *received* from its neighbours (late messages never overwrite
     newer ones) and sends its new estimate to each neighbour."""
@@ -153,7 +164,7 @@ def run_async(problem: Problem, eps: float | None = None, steps: int = 10000, to
     start = time.perf_counter()
     team = _AsyncTeam(problem)
     schedule = AsyncSchedule(options, problem.n)
-    rec = _Recorder(problem, tol, False, record)
+    rec = _Recorder(problem, tol, False, record, progress)
     converged, diverged = rec.observe(0, team.t, team.x)
     k, updates = 0, 0
     while not (converged or diverged) and k < steps:

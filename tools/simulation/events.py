@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.runtime.arguments import fraction_below_one, non_negative
 from swarmpose.runtime.flags import flag
 
 ASYNC = "asynchronous schedule"
@@ -26,10 +27,13 @@ WAKE, DELIVER = 0, 1
 class AsyncOptions:
     """Asynchronous schedule: rate spread s, interval jitter j, drop probability, mean delay (time units)."""
 
-    rate_spread: float = flag(0.2, "--rate-spread", "agent rates uniform in [1-S, 1+S]", metavar="S", group=ASYNC)
-    jitter: float = flag(0.2, "--jitter", "each update interval × U[1-J, 1+J]", metavar="J", group=ASYNC)
-    drop: float = flag(0.0, "--drop", "message drop probability", metavar="P", group=ASYNC)
-    delay: float = flag(0.0, "--delay", "mean message delay, in update periods", metavar="D", group=ASYNC)
+    rate_spread: float = flag(0.2, "--rate-spread", "agent rates uniform in [1-S, 1+S]", metavar="S", group=ASYNC,
+                              parse=fraction_below_one)
+    jitter: float = flag(0.2, "--jitter", "each update interval × U[1-J, 1+J]", metavar="J", group=ASYNC,
+                         parse=fraction_below_one)
+    drop: float = flag(0.0, "--drop", "message drop probability", metavar="P", group=ASYNC, parse=fraction_below_one)
+    delay: float = flag(0.0, "--delay", "mean message delay, in update periods", metavar="D", group=ASYNC,
+                        parse=non_negative)
     seed: int = flag(0, "--seed", "seed of the asynchronous schedule", group=ASYNC)
 
     def check(self) -> None:

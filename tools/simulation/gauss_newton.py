@@ -39,6 +39,7 @@ from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph, build_local_graph, measurement_graph, owners
 from swarmpose.problem.scenario import Scenario
+from swarmpose.tools.simulation.consensus import ProgressFn
 from swarmpose.tools.simulation.events import DELIVER, AsyncOptions, AsyncSchedule
 
 SCHEDULES = ("gauss-seidel", "jacobi", "async")
@@ -100,8 +101,10 @@ class GNRun:
 class _Observer:
     """Team state, cost per round and the stopping rule (gap to a target, or every agent settled)."""
 
-    def __init__(self, team: Team, agents: list[BlockAgent], target: float | None, gap: float) -> None:
+    def __init__(self, team: Team, agents: list[BlockAgent], target: float | None, gap: float,
+                 progress: ProgressFn | None = None) -> None:
         self.team, self.agents, self.target, self.gap = team, agents, target, gap
+        self.progress = progress
         d = team.graph.dimension
         self.t = np.zeros((team.graph.n, d))
         self.R = np.zeros((team.graph.n, d, d))
@@ -122,6 +125,8 @@ class _Observer:
         if in_gn and self.phase_from[GAUSS_NEWTON] < k and cost > self.costs[-1] * (1.0 + ROUNDING):
             self.increases += 1
         self.costs.append(cost)
+        if self.progress is not None:
+            self.progress(f"round {k}: {PHASES[lowest]}, cost {cost:.10g}")
         if self.target is not None:
             self.gaps.append((cost - self.target) / self.target)
             return in_gn and self.gaps[-1] <= self.gap
@@ -137,7 +142,7 @@ def _outbox(agent: BlockAgent, sent: np.ndarray, row: int) -> list[tuple[int, Po
 
 def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions = BlockOptions(),
              max_rounds: int = MAX_ROUNDS, target: float | None = None, gap: float = GAP_TOLERANCE,
-             async_options: AsyncOptions = AsyncOptions()) -> GNRun:
+             async_options: AsyncOptions = AsyncOptions(), progress: ProgressFn | None = None) -> GNRun:
     """Run the team until the relative gap to ``target`` (the centralized optimum) is ≤ ``gap``, or —
     without a target — until every agent is in Gauss–Newton and settled in the same round, or for
     ``max_rounds`` rounds.  ``options`` are every agent's
@@ -158,7 +163,7 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions =
         return len(batch)
 
     messages = exchange([m for r, a in enumerate(agents) for m in _outbox(a, sent, r)])
-    obs = _Observer(team, agents, target, gap)
+    obs = _Observer(team, agents, target, gap, progress)
     converged = obs.observe(0, False)
     if schedule == "async":
         k, updates, converged, more = _run_async(agents, index, obs, sent, max_rounds, async_options, converged)

@@ -25,9 +25,12 @@ from swarmpose.gauss_newton.block.agent import RELAXATION, SOR_RELAXATION, Block
 from swarmpose.geometry import rotation
 from swarmpose.pgo.pipeline import solve
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.local_graph import owners
 from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.evaluation.truth import pose_error_to_truth
+from swarmpose.tools.formats.poses import finite_pose_entries
 from swarmpose.tools.simulation.consensus import (
+    ProgressFn,
     Run,
     consistency_report,
     drift_report,
@@ -50,6 +53,19 @@ def _errors(scenario: Scenario, t: np.ndarray, R: np.ndarray) -> dict[str, Any] 
     return pose_error_to_truth(scenario.truth_t, scenario.truth_R, t, R, scenario.edges, scenario.measurements)
 
 
+def _poses(scenario: Scenario, t: np.ndarray, R: np.ndarray) -> list[dict[str, Any]]:
+    """The report's ``poses`` of a gauss-newton team (pose ids 0..n-1, owners from the scenario)."""
+    return finite_pose_entries(np.arange(scenario.n), owners(scenario), t, R)
+
+
+def _consensus_poses(run: Run) -> list[dict[str, Any]]:
+    """The report's ``poses`` of a consensus team (pose k is agent k)."""
+    ids = np.arange(len(run.t))
+    with np.errstate(all="ignore"):
+        R = rotation.exp(run.x)
+    return finite_pose_entries(ids, ids, run.t, R)
+
+
 def _history(costs: list[float]) -> dict[str, list]:
     rounds = np.arange(len(costs))
     if len(costs) > HISTORY_SAMPLES:
@@ -59,7 +75,8 @@ def _history(costs: list[float]) -> dict[str, list]:
 
 def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init: str = "chordal",
                         max_rounds: int = MAX_ROUNDS, gap: float = GAP_TOLERANCE, relaxation: float | None = None,
-                        async_options: AsyncOptions = AsyncOptions()) -> dict[str, Any]:
+                        async_options: AsyncOptions = AsyncOptions(),
+                        progress: ProgressFn | None = None) -> dict[str, Any]:
     """Simulate the ``gauss-newton`` team of ``scenario``
     (:func:`swarmpose.tools.simulation.gauss_newton.simulate`) until its relative gap to the
     centralized RS+PS cost is ≤ ``gap`` or for ``max_rounds`` rounds.
@@ -77,7 +94,8 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
     central = solve(team.graph, "rs+ps")
     central_s = time.perf_counter() - mark
     f_star = central.sesync.total
-    run = simulate(team, schedule, BlockOptions(init=init, relaxation=omega), max_rounds, f_star, gap, async_options)
+    run = simulate(team, schedule, BlockOptions(init=init, relaxation=omega), max_rounds, f_star, gap, async_options,
+                   progress)
     x = rotation.log(run.R)
     return {
         "estimator": "gauss-newton",
@@ -99,13 +117,14 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
         "seconds": run.seconds,
         "seconds_centralized": central_s,
         "estimates": _estimates(run.t, x),
+        "poses": _poses(scenario, run.t, run.R),
         "error_to_truth": _errors(scenario, run.t, run.R),
         "error_to_truth_centralized": _errors(scenario, central.t, central.R),
     }
 
 
 def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP_TOLERANCE, drop: float = 0.0,
-                     seed: int = 0) -> dict[str, Any]:
+                     seed: int = 0, progress: ProgressFn | None = None) -> dict[str, Any]:
     """Simulate the ``two-level`` method (:func:`swarmpose.tools.simulation.two_level.simulate_two_level`) to
     the end of its program, with ``drop`` of the messages lost.  Keys: ``estimator, method,
     converged (finished with a relative gap ≤ gap), hops, cg_iterations, solves [rotations,
@@ -117,7 +136,7 @@ def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP
     central = solve(team.graph, "rs+ps")
     central_s = time.perf_counter() - mark
     f_star = central.sesync.total
-    run = simulate_two_level(team, init, drop=drop, seed=seed)
+    run = simulate_two_level(team, init, drop=drop, seed=seed, progress=progress)
     relative_gap = (run.cost - f_star) / f_star if f_star > 0 else math.nan
     x = rotation.log(run.R)
     return {
@@ -140,6 +159,7 @@ def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP
         "seconds": run.seconds,
         "seconds_centralized": central_s,
         "estimates": _estimates(run.t, x),
+        "poses": _poses(scenario, run.t, run.R),
         "error_to_truth": _errors(scenario, run.t, run.R),
         "error_to_truth_centralized": _errors(scenario, central.t, central.R),
     }
@@ -203,6 +223,7 @@ def consensus_report(problem: Problem, run: Run, scenario_path: str, steps: int,
         "consistency": consistency_report(problem, ev),
         "drift": drift_report(run),
         "estimates": _estimates(run.t, run.x),
+        "poses": _consensus_poses(run),
         "equilibrium": _estimates(ev.t_eq, ev.x_eq),
         "error_to_truth": error_to_truth(problem, run.t, run.x, measurements),
     }

@@ -18,6 +18,7 @@ import numpy as np
 from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
 from swarmpose.gauss_newton.two_level.stages import StageMessage, StagePayload, StageRunner
 from swarmpose.pgo.cost import sesync_cost
+from swarmpose.tools.simulation.consensus import ProgressFn
 from swarmpose.tools.simulation.gauss_newton import Team
 
 MAX_HOPS = 2_000_000
@@ -60,8 +61,8 @@ class TwoLevelRun:
     solves: list[int]
 
 
-def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0,
-               max_hops: int = MAX_HOPS) -> tuple[int, np.ndarray, int]:
+def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS,
+               progress: ProgressFn | None = None) -> tuple[int, np.ndarray, int]:
     """Hop every runner to the end of its program: ``(hops, bytes sent per runner, messages)``."""
     rng = np.random.default_rng(seed)
     by_id = {r.local.agent: r for r in runners}
@@ -75,6 +76,8 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0,
                 if drop == 0.0 or rng.random() >= drop:
                     r.receive(outbox[b])
         changed = [r.advance() for r in runners]
+        if progress is not None:
+            progress(f"hop {hops}: stage {min(r.stage for r in runners)}")
         for row, r in enumerate(runners):
             outbox[r.local.agent] = r.message()
             if changed[row]:
@@ -84,12 +87,13 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0,
 
 
 def simulate_two_level(team: Team, init: str = "chordal", coarse_first: int | None = None,
-                       drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS) -> TwoLevelRun:
+                       drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS,
+                       progress: ProgressFn | None = None) -> TwoLevelRun:
     """Run every agent of ``team`` to the end of its program (or ``max_hops``)."""
     started = time.perf_counter()
     ids = [local.agent for local in team.locals]
     agents = [TwoLevelAgent(local, ids, init, coarse_first) for local in team.locals]
-    hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops)
+    hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops, progress)
     d = team.graph.dimension
     t, R = np.zeros((team.graph.n, d)), np.zeros((team.graph.n, d, d))
     for agent in agents:
