@@ -117,7 +117,9 @@ def test_writing_a_generated_graph_round_trips(tmp_path):
     assert g.initial_t is not None and g.initial_R is not None
     assert np.array_equal(back.t, g.t) and np.array_equal(back.initial_t, g.initial_t)
     assert np.abs(back.R - g.R).max() < 1e-15 and np.abs(back.initial_R - g.initial_R).max() < 1e-15
-    assert np.array_equal(back.information, np.broadcast_to(np.eye(6), (m, 6, 6)))  # no information: identity
+    # no information: the isotropic one of κ = τ = 1, diag(τ·I, 2κ·I), which reads back as κ = τ = 1
+    assert np.array_equal(back.information, np.broadcast_to(np.diag([1.0, 1, 1, 2, 2, 2]), (m, 6, 6)))
+    assert np.array_equal(back.kappa, g.kappa) and np.array_equal(back.tau, g.tau)
     again = tmp_path / "again.g2o"
     write_g2o(again, back)
     assert again.read_text() == out.read_text()

@@ -25,7 +25,7 @@ from scipy.sparse import csgraph
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.geometry.pose import relative
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.graph import PoseGraph, isotropic_information
 
 
 def _noise_free(graph: PoseGraph, t_ref: np.ndarray, R_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -65,13 +65,7 @@ def add_isotropic_noise(
         return noisy
     tau = np.full(m, 1.0 / translation_std**2)
     kappa = np.full(m, 1.0 / (2.0 * rotation_std**2))
-    # Information the g2o reader maps back to these κ, τ: 3-D κ = 3/(2 tr I_RR⁻¹), 2-D κ = I_θθ.
-    rotation_info = 2.0 * kappa if d == 3 else kappa
-    diagonal = np.concatenate(
-        [np.repeat(tau[:, None], d, 1), np.repeat(rotation_info[:, None], d * (d - 1) // 2, 1)], 1
-    )
-    information = diagonal[:, :, None] * np.eye(diagonal.shape[1])
-    return replace(noisy, kappa=kappa, tau=tau, information=information)
+    return replace(noisy, kappa=kappa, tau=tau, information=isotropic_information(d, kappa, tau))
 
 
 def _with_measurements(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> PoseGraph:

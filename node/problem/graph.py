@@ -79,6 +79,20 @@ class PoseGraph:
         check_connected(self.n, self.i, self.j, source)
 
 
+def isotropic_information(dimension: int, kappa: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Diagonal information matrices, in g2o's order, whose SE-Sync weights are ``kappa``, ``tau``.
+
+    The g2o reader (:mod:`swarmpose.tools.formats.g2o`) maps information to weights by
+    ``τ = d / tr(I_tt⁻¹)`` and, in 3-D, ``κ = 3 / (2·tr(I_RR⁻¹))`` (2-D: ``κ = I_θθ``), so this is
+    ``diag(τ·I₃, 2κ·I₃)`` in 3-D and ``diag(τ·I₂, κ)`` in 2-D: ``(m, 6, 6)`` or ``(m, 3, 3)``.
+    """
+    tau, kappa = np.asarray(tau, dtype=np.float64), np.asarray(kappa, dtype=np.float64)
+    rotation_info = 2.0 * kappa if dimension == 3 else kappa
+    r = dimension * (dimension - 1) // 2
+    diagonal = np.concatenate([np.repeat(tau[:, None], dimension, 1), np.repeat(rotation_info[:, None], r, 1)], 1)
+    return diagonal[:, :, None] * np.eye(dimension + r)
+
+
 def adjacency(n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray | None = None) -> sp.csr_matrix:
     """Symmetric weighted adjacency (n×n); repeated measurements add their weights."""
     w = np.ones(len(i)) if weights is None else np.asarray(weights, dtype=np.float64)

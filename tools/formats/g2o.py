@@ -21,7 +21,7 @@ import numpy as np
 
 from swarmpose.errors import GeometryError, InputError
 from swarmpose.geometry import so2, so3
-from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.graph import PoseGraph, isotropic_information
 
 VERTEX3, EDGE3, VERTEX2, EDGE2, FIX = "VERTEX_SE3:QUAT", "EDGE_SE3:QUAT", "VERTEX_SE2", "EDGE_SE2", "FIX"
 FIELDS = {VERTEX3: 9, EDGE3: 31, VERTEX2: 5, EDGE2: 12}
@@ -273,6 +273,10 @@ def _rotation_fields(dimension: int, R: np.ndarray, source: np.ndarray | None) -
 def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R: np.ndarray | None = None) -> None:
     """Write ``graph`` as g2o: VERTEX lines from ``(t, R)`` (default: its initial guess), then its edges.
 
+    A graph without information matrices (a scenario's or a team's measurements) gets the
+    isotropic ones of its weights κ, τ (:func:`~swarmpose.problem.graph.isotropic_information`),
+    so the file reads back with the same weights.
+
     Values are written with ``repr``, and rotations as the file's own quaternions/yaws where
     they are unchanged, so read → write → read is exact to the last bit.
     """
@@ -286,9 +290,8 @@ def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R
         rot = _rotation_fields(d, R, graph.initial_rotation_source).reshape(graph.n, -1)  # quaternions | yaws
         lines += [f"{vtag} {ids[k]} {_fmt(t[k])} {_fmt(rot[k])}" for k in range(graph.n)]
     info = graph.information
-    if info is None:
-        size = 6 if d == 3 else 3  # information order: translation, then rotation
-        info = np.broadcast_to(np.eye(size), (graph.m, size, size))
+    if info is None:  # the information that reads back as the graph's own weights
+        info = isotropic_information(d, graph.kappa, graph.tau)
     flat = info[:, triu[0], triu[1]]
     rot = _rotation_fields(d, graph.R, graph.rotation_source).reshape(graph.m, -1)
     lines += [f"{etag} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(rot[k])} {_fmt(flat[k])}"
