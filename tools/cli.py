@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "swarmpose.tools.commands.spawn",
     "swarmpose.tools.commands.simulate",
     "swarmpose.tools.commands.figures",
+    "swarmpose.tools.commands.plot",
     "swarmpose.tools.commands.bench",
     "swarmpose.tools.commands.deploy",
     "swarmpose.tools.commands.solve",

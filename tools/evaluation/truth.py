@@ -24,13 +24,21 @@ def _angles(R: np.ndarray) -> np.ndarray:
     return np.linalg.norm(rotation.log(R), axis=-1)
 
 
+def rigid_alignment(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray,
+                    Rh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid transform ``(R_g, t_g)`` that best moves the estimate ``(t, Rh)`` onto the truth:
+    ``R_g = project(Σ_i R_i R̂_iᵀ)`` (chordal mean, the least-squares rotation
+    ``argmin Σ‖R_g R̂_i − R_i‖²``), ``t_g = mean_i(t_i − R_g t̂_i)``."""
+    Rg = rotation.project(np.einsum("kab,kcb->ac", truth_R, Rh))
+    return Rg, (truth_t - np.einsum("ab,kb->ka", Rg, t)).mean(axis=0)
+
+
 def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray, Rh: np.ndarray, edges: np.ndarray,
                         measurements: PoseGraph | None = None) -> dict[str, Any]:
     """Error of an estimate ``(t, Rh)`` to the ground truth, frame-free.
 
     The estimate lives in an arbitrary frame, so it is first moved by the rigid transform
-    ``(R_g, t_g)`` that best aligns it: ``R_g = project(Σ_i R_i R̂_iᵀ)`` (chordal mean, the
-    least-squares rotation ``argmin Σ‖R_g R̂_i − R_i‖²``), ``t_g = mean_i(t_i − R_g t̂_i)``.
+    ``(R_g, t_g)`` that best aligns it (:func:`rigid_alignment`).
     Edge-wise errors need no alignment: for every edge the relative rotation
     ``∠((R_iᵀR_j)ᵀ R̂_iᵀR̂_j)`` and relative translation ``‖R̂_iᵀ(t̂_j − t̂_i) − R_iᵀ(t_j − t_i)‖``;
     ``measurement_*`` are the same for the (fused, one direction) raw measurements, the
@@ -38,8 +46,7 @@ def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray,
     """
     Rt, tt = truth_R, truth_t
     T = np.swapaxes
-    Rg = rotation.project(np.einsum("kab,kcb->ac", Rt, Rh))
-    tg = (tt - np.einsum("ab,kb->ka", Rg, t)).mean(axis=0)
+    Rg, tg = rigid_alignment(tt, Rt, t, Rh)
     rot = np.degrees(_angles(T(Rt, -1, -2) @ Rg @ Rh))
     trans = np.linalg.norm(np.einsum("ab,kb->ka", Rg, t) + tg - tt, axis=1)
     a, b = edges[:, 0], edges[:, 1]
