@@ -164,6 +164,19 @@ def test_the_recorder_writes_one_set_per_evaluation_of_the_whole_team(tmp_path: 
         check_update(messages, k, epoch + int(seconds * 1e9), judge.agents, t, R, 10.0 ** -seconds)
 
 
+def test_the_recorder_keeps_at_most_one_set_a_period(tmp_path: Path) -> None:
+    """With ``period_s`` 1, evaluations at 0, 0.5, 0.99, 1.0, 2.5 s of the observer's clock keep 0, 1.0, 2.5."""
+    judge, estimates, _ = simulated_team(paper_ring(5, seed=1))
+    fake = fake_observer(judge, estimates)
+    fake.distance = 1e-3
+    with BagRecorder(tmp_path / "run.mcap", epoch_ns=0, period_s=1.0) as recorder:
+        for seconds in (0.0, 0.5, 0.99, 1.0, 2.5):
+            fake.history.append((seconds, -3.0))
+            recorder.tick(cast(Observer, fake))
+    _, messages = read_bag(tmp_path / "run.mcap")
+    assert [s for s, _ in messages[POSES_TOPIC]] == [0, 10**9, 25 * 10**8]
+
+
 def test_the_recorder_of_a_gauss_newton_team_names_poses_by_pose_id(tmp_path: Path) -> None:
     judge, estimates, _ = simulated_team(paper_ring(4, seed=2), "gauss-newton")
     fake = fake_observer(judge, estimates)

@@ -18,6 +18,7 @@ as its schemas (``ros2msg``): Foxglove and ``ros2 bag play`` read them from the 
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from types import TracebackType
@@ -163,16 +164,20 @@ class BagRecorder:
     """Records an observed team into a :class:`TeamBag`: pass :meth:`tick` as ``observe``'s ``on_tick``.
 
     One message set is written each time the observer re-evaluated the distance (its
-    ``history`` grew) with every agent's estimate at hand, stamped with the wall clock of that
+    ``history`` grew) with every agent's estimate at hand — at most one per ``period_s`` of the
+    observer's clock (0: every one; encoding a set of thousands of poses takes a good fraction
+    of the observer's 0.1 s poll, docs/results.md) — stamped with the wall clock of that
     evaluation (the observer's clock started at wall time ``epoch_ns``, by default read at the
     first tick).  Use as a context manager, or call :meth:`close` when the observation ends.
     """
 
-    def __init__(self, path: str | Path, epoch_ns: int | None = None) -> None:
+    def __init__(self, path: str | Path, epoch_ns: int | None = None, period_s: float = 0.0) -> None:
         self.bag = TeamBag(path)
         self.epoch_ns = epoch_ns
+        self.period_s = period_s
         self.written = 0
         self._seen = 0
+        self._last_s = -math.inf
 
     def tick(self, observer: Observer) -> None:
         """Write the observer's latest evaluation, if it made a new one."""
@@ -182,10 +187,12 @@ class BagRecorder:
         if len(history) == self._seen:
             return
         self._seen = len(history)
-        if judge is None or not set(judge.agents) <= observer.estimates.keys():
+        at_s = history[-1][0]
+        if judge is None or not set(judge.agents) <= observer.estimates.keys() or at_s - self._last_s < self.period_s:
             return
         t, R = judge.poses(observer.estimates)
-        self.bag.write(self.epoch_ns + int(round(history[-1][0] * 1e9)), pose_ids(judge), t, R, observer.distance)
+        self.bag.write(self.epoch_ns + int(round(at_s * 1e9)), pose_ids(judge), t, R, observer.distance)
+        self._last_s = at_s
         self.written += 1
 
     def close(self) -> None:
