@@ -199,7 +199,6 @@ TUM_LINE = "0 0 0 0 0 0 0 1"
     ({"r.json": '{"benchmark": "solve"}'}, ["r.json"], "benchmark 'solve' has no figure"),
     ({"b.json": '{"benchmark": "faults", "results": []}'}, ["b.json", "--truth", "t.txt"],
      "--truth and --graph apply to run reports"),
-    ({"r.json": "REPORT"}, ["r.json", "--out", "x.svg"], "must name a .png file"),
     ({"r.json": "REPORT2D"}, ["r.json", "--plane", "xz"], "--plane xz needs a 3-D team"),
     ({"r.json": "REPORT", "t.txt": "9 0 0 0 0 0 0 1\n"}, ["r.json", "--truth", "t.txt"],
      "the truth shares no pose id"),
@@ -225,6 +224,14 @@ def test_bad_input_is_a_one_line_error(run_cli: Cli, tmp_path: Path, monkeypatch
     assert code == 1, err
     assert message in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert not Path("x.png").exists()
+
+
+def test_an_output_that_is_no_png_or_cannot_be_written_is_a_usage_error(run_cli: Cli, tmp_path: Path) -> None:
+    """--out is checked before anything is read or drawn: exit 2 (usage), one line."""
+    for out, message in ((tmp_path / "x.svg", "must name a .png file"),
+                         (tmp_path / "no" / "x.png", "does not exist")):
+        code, _, err = run_cli("plot", tmp_path / "missing.json", "--out", out)
+        assert code == 2 and message in err and "Traceback" not in err, err
 
 
 @settings(max_examples=25, deadline=None)

@@ -65,6 +65,17 @@ def output_file(text: str) -> str:
     return text
 
 
+def output_file_ending(*suffixes: str) -> Callable[[str], str]:
+    """:func:`output_file` whose name must end in one of ``suffixes`` (the format is chosen by it)."""
+
+    def check(text: str) -> str:
+        if not text.lower().endswith(suffixes):
+            raise argparse.ArgumentTypeError(f"{text}: must name a {' or '.join(suffixes)} file")
+        return output_file(text)
+
+    return check
+
+
 def output_dir(text: str) -> str:
     """A folder to write into: one that exists and is writable, or a new one in a writable folder."""
     path = Path(text)

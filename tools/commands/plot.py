@@ -8,6 +8,7 @@ import dataclasses
 from typing import TYPE_CHECKING
 
 from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.runtime.arguments import output_file_ending
 from swarmpose.tools.plots.inputs import Picture, g2o_picture, graph_edges, read_json, read_truth, report_picture
 from swarmpose.tools.plots.team import PLANES, save_png, team_figure
 
@@ -27,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--graph", metavar="FILE.g2o|SCENARIO.json", help="the measured pairs to draw as edges")
     p.add_argument("--plane", choices=tuple(PLANES), default="xy", help="the plane a 3-D team is seen in "
                    "(default xy: from above)")
-    p.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
+    p.add_argument("--out", required=True, metavar="FILE.png", type=output_file_ending(".png"),
+                   help="the PNG to write (its folder is checked before drawing)")
     p.set_defaults(func=run)
 
 
@@ -68,8 +70,6 @@ def figure(args: argparse.Namespace) -> Figure:
 
 
 def run(args: argparse.Namespace) -> int:
-    if not args.out.lower().endswith(".png"):
-        raise SwarmposeError(f"--out {args.out}: must name a .png file")
     save_png(figure(args), args.out)
     print(f"wrote {args.out}")
     return 0
