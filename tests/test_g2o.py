@@ -24,9 +24,16 @@ V1 = "VERTEX_SE3:QUAT 1 1 0 0 0 0 0 1"
 E01 = f"EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 {EYE21}"
 
 
+def upper21(diagonal: list[float]) -> str:
+    """The 21 upper-triangular entries of a diagonal 6×6 information matrix."""
+    return " ".join(repr(float(v)) for v in np.diag(diagonal)[np.triu_indices(6)])
+
+
 def assert_same_graph(a: PoseGraph, b: PoseGraph) -> None:
-    """Every field equal, arrays bit for bit."""
+    """Every field equal, arrays bit for bit; not ``lines`` (where the edges were in their file)."""
     for f in dataclasses.fields(PoseGraph):
+        if f.name == "lines":
+            continue
         x, y = getattr(a, f.name), getattr(b, f.name)
         if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             assert x is not None and y is not None, f.name
@@ -174,14 +181,28 @@ MALFORMED = {
                            "EDGE_SE3:QUAT field 10 (I11) is not finite: 'inf'"),
     "-Inf translation": (HEAD + [E01, E01.replace("0 1 1 0", "0 1 -inf 0", 1)], 6,
                          "EDGE_SE3:QUAT field 3 (x) is not finite: '-inf'"),
-    "unknown tag": (HEAD + ["VERTEX_XY 2 0 0"], 5,
-                    "unknown tag 'VERTEX_XY' (supported: VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2, FIX)"),
+    "unknown tag": (HEAD + ["VERTEX_FOO 2 0 0"], 5,
+                    "unknown tag 'VERTEX_FOO' (supported: VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2, "
+                    "VERTEX3, EDGE3, VERTEX2, EDGE2, FIX)"),
+    "landmark vertex": (HEAD + ["VERTEX_XY 2 0 0"], 5,
+                        "VERTEX_XY is a landmark vertex, not a pose-graph element: swarmpose reads pose graphs only "
+                        "(VERTEX_SE3:QUAT, EDGE_SE3:QUAT, VERTEX_SE2, EDGE_SE2, VERTEX3, EDGE3, VERTEX2, EDGE2, FIX)"),
     "undeclared vertex": (HEAD + [E01, E01.replace("0 1 1", "1 2 1", 1)], 6,
                           "EDGE_SE3:QUAT refers to undeclared vertex 2"),
-    "not positive definite": (HEAD + [E01[: -len(EYE21)] + EYE21[:-1] + "-1"], 5,
-                              "EDGE_SE3:QUAT information matrix is not positive definite (smallest eigenvalue -1)"),
-    "semidefinite 2-D": (["EDGE_SE2 0 1 1 0 0 1 0 0 1 0 0"], 1,
-                         "EDGE_SE2 information matrix is not positive definite (smallest eigenvalue 0)"),
+    "no positive κ": (HEAD + [E01[: -len(EYE21)] + EYE21[:-1] + "-0.4"], 5,
+                      "EDGE_SE3:QUAT rotation information gives no positive finite SE-Sync weight "
+                      "κ = 3/(2·tr(I_RR⁻¹)) (tr(I_RR⁻¹) = -0.5)"),
+    "singular I_tt": (HEAD + [E01, E01[: -len(EYE21)] + upper21([1, 1, 0, 1, 1, 1])], 6,
+                      "EDGE_SE3:QUAT translation information block I_tt is singular: no SE-Sync weight "
+                      "τ = 3/tr(I_tt⁻¹)"),
+    "no positive τ": (HEAD + [E01[: -len(EYE21)] + upper21([1, 1, -0.25, 1, 1, 1])], 5,
+                      "EDGE_SE3:QUAT translation information gives no positive finite SE-Sync weight "
+                      "τ = 3/tr(I_tt⁻¹) (tr(I_tt⁻¹) = -2)"),
+    "zero κ 2-D": (["EDGE_SE2 0 1 1 0 0 1 0 0 1 0 0"], 1,
+                   "EDGE_SE2 rotation information gives no positive finite SE-Sync weight κ = I_θθ (I_θθ = 0)"),
+    "singular I_tt 2-D": (["EDGE_SE2 0 1 1 0 0 1 1 0 1 0 1"], 1,
+                          "EDGE_SE2 translation information block I_tt is singular: no SE-Sync weight "
+                          "τ = 2/tr(I_tt⁻¹)"),
     "self-loop": (HEAD + [E01, E01.replace("0 1 1", "1 1 1", 1)], 6, "EDGE_SE3:QUAT is a self-loop on vertex 1"),
     "duplicate vertex": (HEAD + ["VERTEX_SE3:QUAT 0 5 5 5 0 0 0 1", E01], 5, "duplicate vertex id 0"),
     "zero edge quaternion": (HEAD + [E01.replace("0 0 0 1 1", "0 0 0 0 1", 1)], 5,
@@ -199,6 +220,12 @@ MALFORMED = {
     "FIX non-integer": (HEAD + [E01, "FIX x"], 6, "FIX vertex id is not a non-negative integer: 'x'"),
     "FIX empty": (HEAD + [E01, "FIX"], 6, "FIX needs at least one vertex id"),
 }
+
+
+def test_an_indefinite_matrix_with_positive_weights_reads(g2o_file):
+    """I_RR = diag(1, 1, −1): not positive definite, but tr(I_RR⁻¹) = 1 gives κ = 3/2 (as SE-Sync reads it)."""
+    g = read_g2o(g2o_file(HEAD + [E01[: -len(EYE21)] + EYE21[:-1] + "-1"]))
+    assert g.kappa.tolist() == [1.5] and g.tau.tolist() == [1.0] and g.lines is not None and g.lines.tolist() == [5]
 
 
 @pytest.mark.parametrize("case", list(MALFORMED), ids=list(MALFORMED))
@@ -242,7 +269,7 @@ def test_cli_prints_one_line_for_every_malformed_case(g2o_file, run_cli, case):
 
 
 def test_cli_subprocess_exits_nonzero_with_one_line_and_no_traceback(g2o_file, run_process):
-    lines, lineno, message = MALFORMED["not positive definite"]
+    lines, lineno, message = MALFORMED["no positive κ"]
     path = g2o_file(lines, name="bad.g2o")
     proc = run_process("info", path)
     assert proc.returncode != 0

@@ -99,6 +99,24 @@ def from_quaternion(q: np.ndarray) -> np.ndarray:
     return _batched(lambda f: Rotation.from_quat(f).as_matrix(), q, 1)
 
 
+def from_roll_pitch_yaw(rpy: np.ndarray) -> np.ndarray:
+    """Rotation matrices ``R_z(yaw)·R_y(pitch)·R_x(roll)`` of ``(..., 3)`` angles ``(roll, pitch, yaw)``.
+
+    The convention of TORO's ``VERTEX3``/``EDGE3`` lines (and of GTSAM's ``Rot3::Ypr``): roll
+    about x first, then pitch about y, then yaw about z, all about the fixed axes.
+    """
+    rpy = np.asarray(rpy, dtype=np.float64)
+    c, s = np.cos(rpy), np.sin(rpy)
+    cr, cp, cy = c[..., 0], c[..., 1], c[..., 2]
+    sr, sp, sy = s[..., 0], s[..., 1], s[..., 2]
+    rows = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
 def to_quaternion(R: np.ndarray) -> np.ndarray:
     """Quaternions ``(qx, qy, qz, qw)`` with ``qw ≥ 0`` of ``(..., 3, 3)`` rotations."""
     R = np.asarray(R, dtype=np.float64)

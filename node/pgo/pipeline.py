@@ -15,7 +15,7 @@ import numpy as np
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.pgo.chordal import chordal_rotations, positions
-from swarmpose.pgo.cost import ISOTROPIC, CostParts, objective, sesync_cost
+from swarmpose.pgo.cost import FULL, ISOTROPIC, CostParts, objective, sesync_cost
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linearise import LEVER_ESTIMATE
 from swarmpose.pgo.ps import COST_THRESHOLD, pose_synchronisation
@@ -77,6 +77,26 @@ def _check_options(graph: PoseGraph, method: str, init: str, information: str, l
         raise SwarmposeError("the measurement lever arm (eq. 52) is for the isotropic objective only")
     if init == "file" and graph.initial_R is None:
         raise SwarmposeError(f"{source or 'input'}: no VERTEX lines to start from (--init file)")
+    if information == FULL:
+        check_full_information(graph, source)
+
+
+def check_full_information(graph: PoseGraph, source: str | None = None) -> None:
+    """Raise :class:`SwarmposeError` unless every measurement has a positive-definite information
+    matrix, which the full-information objective (Appendix A) needs and reading does not check
+    (the isotropic objective needs only the SE-Sync weights); names the first bad edge's line."""
+    hint = "the full-information objective (--information full) needs"
+    default = f"use the default --information {ISOTROPIC} (the SE-Sync weights τ, κ)"
+    if graph.information is None:
+        raise SwarmposeError(f"{source or 'input'}: {hint} information matrices and this graph has none; {default}")
+    smallest = np.linalg.eigvalsh(graph.information)[:, 0]
+    bad = np.flatnonzero(smallest <= 0.0)
+    if bad.size:
+        k = int(bad[0])
+        name = source or "input"
+        where = f"{name}:{graph.lines[k]}: edge" if graph.lines is not None else f"{name}: measurement {k}"
+        raise SwarmposeError(f"{where} information matrix is not positive definite (smallest eigenvalue "
+                             f"{smallest[k]:.3g}) and {hint} positive-definite ones; {default}")
 
 
 def solve(
@@ -93,8 +113,8 @@ def solve(
     """Run ``method`` (one of :data:`METHODS`) from ``init`` (one of :data:`INITS`).
 
     ``chordal`` is the initialisation alone; ``rs`` adds Algorithm 1 and positions (13); ``rs+ps``
-    adds Algorithm 2; ``ps`` is Algorithm 2 straight from the initialisation.  Raises
-    :class:`SwarmposeError` for a disconnected graph or an impossible combination of options.
+    adds Algorithm 2; ``ps`` is Algorithm 2 straight from the initialisation.  Raises :class:`SwarmposeError`
+    for a disconnected graph, impossible options or (:func:`check_full_information`) non-PD information.
     """
     _check_options(graph, method, init, information, lever, source)
     start = time.perf_counter()

@@ -35,6 +35,9 @@ class PoseGraph:
     them (3-D: quaternions ``(qx, qy, qz, qw)``, unnormalised; 2-D: yaw angles), kept so
     that :func:`swarmpose.tools.formats.g2o.write_g2o` reproduces the file's values bit for bit; the writer
     uses a row only while it still gives exactly the matching row of ``R``/``initial_R``.
+    ``lines`` are the file lines of the measurements (``None``: not read from a file), so that a
+    check that needs more than the reader checks (the full-information objective's positive-definite
+    matrices) names the line; they are where the measurements came from, not part of the graph.
     """
 
     dimension: int
@@ -52,6 +55,7 @@ class PoseGraph:
     ids: np.ndarray | None = None
     rotation_source: np.ndarray | None = None
     initial_rotation_source: np.ndarray | None = None
+    lines: np.ndarray | None = None
 
     @property
     def m(self) -> int:

@@ -1,15 +1,20 @@
-"""Reading and writing g2o pose-graph files (SE(3) and SE(2)).
+"""Reading and writing pose-graph files: g2o (SE(3), SE(2)) and TORO (3-D, 2-D).
 
-Supported lines: ``VERTEX_SE3:QUAT id x y z qx qy qz qw``,
-``EDGE_SE3:QUAT i j x y z qx qy qz qw`` + 21 upper-triangular information entries
-(row-major, order ``[x y z qx qy qz]``), ``VERTEX_SE2 id x y θ``,
-``EDGE_SE2 i j dx dy dθ I11 I12 I13 I22 I23 I33``, ``FIX id ...``, ``#`` comments and
-blank lines.  Every malformed line raises :class:`InputError` ``FILE:LINE: what``.
+Supported lines (their fields: :mod:`.tags`): g2o's ``VERTEX_SE3:QUAT``, ``EDGE_SE3:QUAT``,
+``VERTEX_SE2``, ``EDGE_SE2``; TORO's ``VERTEX3``, ``EDGE3``, ``VERTEX2``, ``EDGE2``; ``FIX id ...``,
+``#`` comments and blank lines.  A file is g2o or TORO, not both: the two families write their
+information in different orders, so a file mixing them (typically half converted) is refused
+rather than guessed at.  Landmarks, priors and sensor parameters are named as what they are:
+swarmpose reads pose graphs only.  Every malformed line raises :class:`InputError` ``FILE:LINE: what``.
 
-Weights follow the SE-Sync convention (``../shared/datasets/README.md``): for SE(3),
-``τ = 3 / tr(I_tt⁻¹)`` and ``κ = 3 / (2·tr(I_RR⁻¹))`` with I_tt, I_RR the translation and
-quaternion-vector diagonal blocks (cross blocks ignored); for SE(2), ``τ = 2 / tr(I_tt⁻¹)``
-and ``κ = I_θθ``.  The cost is then ``Σ κ‖R_j − R_i R̃_ij‖²_F + τ‖t_j − t_i − R_i t̃_ij‖²``.
+Both families give the same :class:`PoseGraph`: information in g2o's order (TORO's permuted and,
+in 3-D, scaled from Euler angles; :mod:`.information`), and the SE-Sync weights
+``τ = 3 / tr(I_tt⁻¹)``, ``κ = 3 / (2·tr(I_RR⁻¹))`` (3-D), ``τ = 2 / tr(I_tt⁻¹)``, ``κ = I_θθ``
+(2-D) of ``../shared/datasets/README.md``, so the cost is
+``Σ κ‖R_j − R_i R̃_ij‖²_F + τ‖t_j − t_i − R_i t̃_ij‖²``.  Reading checks what that cost needs — τ
+and κ positive and finite — and not that the whole information matrix is positive definite,
+which only the full-information objective needs (:func:`swarmpose.pgo.pipeline.solve` checks it,
+naming the edge's line from :attr:`PoseGraph.lines`).  The writer writes g2o.
 """
 
 from __future__ import annotations
@@ -22,20 +27,12 @@ import numpy as np
 from swarmpose.errors import GeometryError, InputError
 from swarmpose.geometry import so2, so3
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.tools.formats import information
+from swarmpose.tools.formats.tags import FIX, G2O, OTHER_ELEMENTS, SUPPORTED, TAGS, TORO, Tag, pose_tags
+from swarmpose.tools.formats.text import data_lines, read_text
 
-VERTEX3, EDGE3, VERTEX2, EDGE2, FIX = "VERTEX_SE3:QUAT", "EDGE_SE3:QUAT", "VERTEX_SE2", "EDGE_SE2", "FIX"
-FIELDS = {VERTEX3: 9, EDGE3: 31, VERTEX2: 5, EDGE2: 12}
-DIMENSION = {VERTEX3: 3, EDGE3: 3, VERTEX2: 2, EDGE2: 2}
-_TRIU6 = np.triu_indices(6)
-_TRIU3 = np.triu_indices(3)
-# Names of the fields after the tag, numbered from 1 in error messages (as in "has N fields").
-FIELD_NAMES = {
-    VERTEX3: ["id", "x", "y", "z", "qx", "qy", "qz", "qw"],
-    EDGE3: ["i", "j", "x", "y", "z", "qx", "qy", "qz", "qw"]
-    + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU6, strict=True)],
-    VERTEX2: ["id", "x", "y", "theta"],
-    EDGE2: ["i", "j", "dx", "dy", "dtheta"] + [f"I{r + 1}{c + 1}" for r, c in zip(*_TRIU3, strict=True)],
-}
+# Appended to the weight errors of TORO's EDGE2, whose entries other tools also write in g2o's order.
+_EDGE2_NOTE = " (EDGE2 information is read in TORO's order I11 I12 I22 I33 I13 I23)"
 
 
 def _parse_block(path: str, linenos: list[int], rows: list[list[str]], tag: str) -> np.ndarray:
@@ -61,7 +58,7 @@ def _parse_block(path: str, linenos: list[int], rows: list[list[str]], tag: str)
 
 def _field(tag: str, index: int) -> str:
     """``'4 (y)'`` for the 0-based ``index`` of a field after the tag."""
-    return f"{index + 1} ({FIELD_NAMES[tag][index]})"
+    return f"{index + 1} ({TAGS[tag].fields[index]})"
 
 
 def _integer_ids(path: str, linenos: list[int], values: np.ndarray, tag: str, what: str) -> np.ndarray:
@@ -75,23 +72,6 @@ def _integer_ids(path: str, linenos: list[int], values: np.ndarray, tag: str, wh
     return ids
 
 
-def _unpack_information(flat: np.ndarray, size: int) -> np.ndarray:
-    triu = _TRIU6 if size == 6 else _TRIU3
-    info = np.zeros((flat.shape[0], size, size))
-    info[:, triu[0], triu[1]] = flat
-    info[:, triu[1], triu[0]] = flat
-    return info
-
-
-def _check_positive_definite(path: str, linenos: list[int], info: np.ndarray, tag: str) -> None:
-    eig = np.linalg.eigvalsh(info)
-    bad = eig[:, 0] <= 0.0
-    if bad.any():
-        k = int(np.flatnonzero(bad)[0])
-        raise InputError(path, linenos[k], f"{tag} information matrix is not positive definite "
-                                           f"(smallest eigenvalue {eig[k, 0]:.3g})")
-
-
 @dataclass
 class _Tagged:
     """The lines of one tag: their numbers and their fields after the tag."""
@@ -100,44 +80,52 @@ class _Tagged:
     rows: list[list[str]] = field(default_factory=list)
 
 
-def _read_text(path: str) -> str:
-    try:
-        return Path(path).read_text()
-    except OSError as exc:
-        raise InputError(path, None, f"cannot read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise InputError(path, None, "not a text file") from None
+def _tag(path: str, lineno: int, tag: str, count: int) -> Tag:
+    """The supported tag of a line with ``count`` fields after it, or the line's one-line error."""
+    if tag in OTHER_ELEMENTS:
+        raise InputError(path, lineno, f"{tag} is {OTHER_ELEMENTS[tag]}, not a pose-graph element: "
+                                       f"swarmpose reads pose graphs only ({SUPPORTED})")
+    if tag not in TAGS:
+        raise InputError(path, lineno, f"unknown tag {tag!r} (supported: {SUPPORTED})")
+    expected = len(TAGS[tag].fields)
+    if count != expected:
+        raise InputError(path, lineno, f"{tag} has {count} fields, expected {expected}")
+    return TAGS[tag]
 
 
-def _scan(path: str, text: str) -> tuple[dict[str, _Tagged], list[tuple[int, list[str]]], int]:
-    """Every line grouped by tag (field counts and dimension checked), the FIX lines, the dimension."""
-    groups = {tag: _Tagged() for tag in FIELDS}
+def _check_same_kind(path: str, lineno: int, tag: Tag, first: tuple[int, Tag]) -> None:
+    """Every VERTEX/EDGE line of a file has the dimension and the family of its first one."""
+    first_line, first_tag = first
+    if tag.dimension != first_tag.dimension:
+        raise InputError(path, lineno, f"{tag.name} mixes {tag.dimension}-D with {first_tag.dimension}-D lines")
+    if tag.family != first_tag.family:
+        raise InputError(path, lineno, f"{tag.name} is a {tag.family} tag but line {first_line} is {first_tag.family} "
+                                       f"({first_tag.name}): a file is either g2o or TORO, their information "
+                                       f"orders differ")
+
+
+def _scan(path: str, text: str) -> tuple[dict[str, _Tagged], list[tuple[int, list[str]]], Tag]:
+    """Every line grouped by tag (field counts, dimension and family checked), the FIX lines, and
+    the tag of the first VERTEX/EDGE line (whose dimension and family the file has)."""
+    groups = {tag: _Tagged() for tag in TAGS}
     fixed: list[tuple[int, list[str]]] = []
-    dimension: int | None = None
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.split("#", 1)[0].strip()
-        if not line:
-            continue
-        tokens = line.split()
-        tag = tokens[0]
-        if tag == FIX:
+    first: tuple[int, Tag] | None = None
+    for lineno, tokens in data_lines(text):
+        if tokens[0] == FIX:
             if len(tokens) < 2:
                 raise InputError(path, lineno, "FIX needs at least one vertex id")
             fixed.append((lineno, tokens[1:]))
             continue
-        if tag not in FIELDS:
-            raise InputError(path, lineno, f"unknown tag {tag!r} (supported: {', '.join(FIELDS)}, FIX)")
-        if len(tokens) != FIELDS[tag]:
-            raise InputError(path, lineno, f"{tag} has {len(tokens) - 1} fields, expected {FIELDS[tag] - 1}")
-        if dimension is None:
-            dimension = DIMENSION[tag]
-        elif DIMENSION[tag] != dimension:
-            raise InputError(path, lineno, f"{tag} mixes {DIMENSION[tag]}-D with {dimension}-D lines")
-        groups[tag].linenos.append(lineno)
-        groups[tag].rows.append(tokens[1:])
-    if dimension is None:
+        tag = _tag(path, lineno, tokens[0], len(tokens) - 1)
+        if first is None:
+            first = (lineno, tag)
+        else:
+            _check_same_kind(path, lineno, tag, first)
+        groups[tag.name].linenos.append(lineno)
+        groups[tag.name].rows.append(tokens[1:])
+    if first is None:
         raise InputError(path, None, "no VERTEX or EDGE lines")
-    return groups, fixed, dimension
+    return groups, fixed, first[1]
 
 
 def _edge_ends(path: str, edges: _Tagged, values: np.ndarray, tag: str) -> np.ndarray:
@@ -176,34 +164,39 @@ def _rotations(path: str, linenos: list[int], quaternions: np.ndarray, tag: str)
         raise InputError(path, linenos[k], f"{tag} quaternion has (near) zero norm") from None
 
 
-def _measurements(path: str, edges: _Tagged, values: np.ndarray, dimension: int,
-                  tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``t``, ``R``, the information matrices and the SE-Sync weights ``kappa``, ``tau`` of the edges."""
-    if dimension == 3:
-        t = values[:, 2:5]
-        R = _rotations(path, edges.linenos, values[:, 5:9], tag)
-        info = _unpack_information(values[:, 9:30], 6)
-        _check_positive_definite(path, edges.linenos, info, tag)
-        tau = 3.0 / np.trace(np.linalg.inv(info[:, :3, :3]), axis1=1, axis2=2)
-        kappa = 3.0 / (2.0 * np.trace(np.linalg.inv(info[:, 3:, 3:]), axis1=1, axis2=2))
-    else:
-        t = values[:, 2:4]
-        R = so2.exp(values[:, 4])
-        info = _unpack_information(values[:, 5:11], 3)
-        _check_positive_definite(path, edges.linenos, info, tag)
-        tau = 2.0 / np.trace(np.linalg.inv(info[:, :2, :2]), axis1=1, axis2=2)
-        kappa = info[:, 2, 2].copy()
-    return np.ascontiguousarray(t), R, info, kappa, tau
+@dataclass(frozen=True)
+class _Edges:
+    """The measurements of the edge lines, information in g2o's order, and the rotations as written."""
+
+    t: np.ndarray
+    R: np.ndarray
+    information: np.ndarray
+    rotation_source: np.ndarray | None
 
 
-def _initial_poses(path: str, vertices: _Tagged, values: np.ndarray, vertex_ids: np.ndarray, dimension: int,
-                   tag: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The VERTEX guess in id order: ``t``, ``R`` and the rotations as written (quaternions / yaws)."""
+def _edges(path: str, edges: _Tagged, values: np.ndarray, tag: Tag) -> _Edges:
+    """:class:`_Edges` of one tag's lines (fields after the tag: ``i j`` then the pose, then the information)."""
+    if tag.name == "EDGE_SE3:QUAT":
+        R = _rotations(path, edges.linenos, values[:, 5:9], tag.name)
+        return _Edges(values[:, 2:5], R, information.from_upper(values[:, 9:30], 6), values[:, 5:9].copy())
+    if tag.name == "EDGE3":
+        R = so3.from_roll_pitch_yaw(values[:, 5:8])
+        return _Edges(values[:, 2:5], R, information.from_toro3(values[:, 8:29]), None)
+    flat = values[:, 5:11]  # EDGE_SE2 or EDGE2
+    info = information.from_toro2(flat) if tag.family == TORO else information.from_upper(flat, 3)
+    return _Edges(values[:, 2:4], so2.exp(values[:, 4]), info, values[:, 4].copy())
+
+
+def _initial_poses(path: str, vertices: _Tagged, values: np.ndarray, vertex_ids: np.ndarray,
+                   tag: Tag) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The VERTEX guess in id order: ``t``, ``R`` and the rotations as written (g2o quaternions, yaws)."""
     order = np.argsort(vertex_ids)
     vs = values[order]
-    if dimension == 3:
+    if tag.name == "VERTEX_SE3:QUAT":
         linenos = [vertices.linenos[k] for k in order]
-        return vs[:, 1:4], _rotations(path, linenos, vs[:, 4:8], tag), vs[:, 4:8].copy()
+        return vs[:, 1:4], _rotations(path, linenos, vs[:, 4:8], tag.name), vs[:, 4:8].copy()
+    if tag.name == "VERTEX3":
+        return vs[:, 1:4], so3.from_roll_pitch_yaw(vs[:, 4:7]), None
     return vs[:, 1:3], so2.exp(vs[:, 3]), vs[:, 3].copy()
 
 
@@ -221,34 +214,36 @@ def _fixed(path: str, fixed_lines: list[tuple[int, list[str]]], index: dict[int,
 
 
 def read_g2o(path: str | Path) -> PoseGraph:
-    """Read a g2o file into a :class:`PoseGraph` (poses renumbered ``0..n-1`` in id order)."""
+    """Read a g2o or TORO file into a :class:`PoseGraph` (poses renumbered ``0..n-1`` in id order,
+    ``lines`` the edges' line numbers)."""
     path = str(path)
-    groups, fixed_lines, dimension = _scan(path, _read_text(path))
-    vtag, etag = (VERTEX3, EDGE3) if dimension == 3 else (VERTEX2, EDGE2)
-    vertices, edges = groups[vtag], groups[etag]
+    groups, fixed_lines, first = _scan(path, read_text(path))
+    vtag, etag = pose_tags(first.dimension, first.family)
+    vertices, edges = groups[vtag.name], groups[etag.name]
     if not edges.rows:
-        raise InputError(path, None, f"no {etag} lines")
-    edge_values = _parse_block(path, edges.linenos, edges.rows, etag)
-    ends = _edge_ends(path, edges, edge_values, etag)
+        raise InputError(path, None, f"no {etag.name} lines")
+    edge_values = _parse_block(path, edges.linenos, edges.rows, etag.name)
+    ends = _edge_ends(path, edges, edge_values, etag.name)
     vertex_values = vertex_ids = None
     if vertices.rows:
-        vertex_values = _parse_block(path, vertices.linenos, vertices.rows, vtag)
-        vertex_ids = _vertex_ids(path, vertices, vertex_values, vtag, etag, edges, ends)
+        vertex_values = _parse_block(path, vertices.linenos, vertices.rows, vtag.name)
+        vertex_ids = _vertex_ids(path, vertices, vertex_values, vtag.name, etag.name, edges, ends)
         ids = np.sort(vertex_ids)
     else:
         ids = np.unique(ends)
-    t, R, info, kappa, tau = _measurements(path, edges, edge_values, dimension, etag)
+    measured = _edges(path, edges, edge_values, etag)
+    note = _EDGE2_NOTE if etag.name == "EDGE2" else ""
+    kappa, tau = information.sesync_weights(path, edges.linenos, measured.information, etag.dimension, etag.name, note)
     initial_t = initial_R = initial_source = None
     if vertex_values is not None and vertex_ids is not None:
-        initial_t, initial_R, initial_source = _initial_poses(path, vertices, vertex_values, vertex_ids, dimension,
-                                                               vtag)
+        initial_t, initial_R, initial_source = _initial_poses(path, vertices, vertex_values, vertex_ids, vtag)
     index = {int(v): k for k, v in enumerate(ids)}
     return PoseGraph(
-        dimension=dimension, n=len(ids), i=np.searchsorted(ids, ends[:, 0]), j=np.searchsorted(ids, ends[:, 1]),
-        t=t, R=R, kappa=kappa, tau=tau, information=info, initial_t=initial_t, initial_R=initial_R,
-        fixed=_fixed(path, fixed_lines, index), ids=None if np.array_equal(ids, np.arange(len(ids))) else ids,
-        rotation_source=edge_values[:, 5:9].copy() if dimension == 3 else edge_values[:, 4].copy(),
-        initial_rotation_source=initial_source,
+        dimension=etag.dimension, n=len(ids), i=np.searchsorted(ids, ends[:, 0]), j=np.searchsorted(ids, ends[:, 1]),
+        t=np.ascontiguousarray(measured.t), R=measured.R, kappa=kappa, tau=tau, information=measured.information,
+        initial_t=initial_t, initial_R=initial_R, fixed=_fixed(path, fixed_lines, index),
+        ids=None if np.array_equal(ids, np.arange(len(ids))) else ids, rotation_source=measured.rotation_source,
+        initial_rotation_source=initial_source, lines=np.array(edges.linenos, dtype=np.int64),
     )
 
 
@@ -271,7 +266,8 @@ def _rotation_fields(dimension: int, R: np.ndarray, source: np.ndarray | None) -
 
 
 def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R: np.ndarray | None = None) -> None:
-    """Write ``graph`` as g2o: VERTEX lines from ``(t, R)`` (default: its initial guess), then its edges.
+    """Write ``graph`` as g2o: VERTEX lines from ``(t, R)`` (default: its initial guess), then its edges
+    (a graph read from TORO is written as g2o, its information in g2o's order).
 
     Values are written with ``repr``, and rotations as the file's own quaternions/yaws where
     they are unchanged, so read → write → read is exact to the last bit.
@@ -279,7 +275,7 @@ def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R
     t = graph.initial_t if t is None else t
     R = graph.initial_R if R is None else R
     d = graph.dimension
-    vtag, etag, triu = (VERTEX3, EDGE3, _TRIU6) if d == 3 else (VERTEX2, EDGE2, _TRIU3)
+    vtag, etag = (tag.name for tag in pose_tags(d, G2O))
     ids = np.arange(graph.n) if graph.ids is None else graph.ids
     lines: list[str] = []
     if t is not None and R is not None:
@@ -289,7 +285,7 @@ def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R
     if info is None:
         size = 6 if d == 3 else 3  # information order: translation, then rotation
         info = np.broadcast_to(np.eye(size), (graph.m, size, size))
-    flat = info[:, triu[0], triu[1]]
+    flat = information.to_upper(info)
     rot = _rotation_fields(d, graph.R, graph.rotation_source).reshape(graph.m, -1)
     lines += [f"{etag} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(rot[k])} {_fmt(flat[k])}"
               for k in range(graph.m)]
