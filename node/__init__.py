@@ -32,7 +32,8 @@ _API = {
     "PoseGraph": "swarmpose.problem.graph",
     "read_g2o": "swarmpose.tools.formats.g2o",
     "write_g2o": "swarmpose.tools.formats.g2o",
-    "write_tum": "swarmpose.tools.formats.tum",
+    "write_tum": "swarmpose.tools.formats.trajectory",
+    "read_trajectory": "swarmpose.tools.formats.trajectory",
     "Scenario": "swarmpose.problem.scenario",
     "load_scenario": "swarmpose.problem.scenario",
     "save_scenario": "swarmpose.problem.scenario",
@@ -71,6 +72,7 @@ __all__ = [
     "read_g2o",
     "write_g2o",
     "write_tum",
+    "read_trajectory",
     "Scenario",
     "load_scenario",
     "save_scenario",
@@ -112,7 +114,7 @@ if TYPE_CHECKING:
     from swarmpose.runtime.agent import Agent, RuntimeOptions
     from swarmpose.runtime.settings import AgentSettings, FaultSettings, make_agent
     from swarmpose.tools.formats.g2o import read_g2o, write_g2o
-    from swarmpose.tools.formats.tum import write_tum
+    from swarmpose.tools.formats.trajectory import read_trajectory, write_tum
     from swarmpose.tools.launch.demo import demo
     from swarmpose.tools.launch.processes import free_port
     from swarmpose.tools.launch.spawn import SpawnOptions, spawn

@@ -1,7 +1,7 @@
 """``swarmpose solve FILE.g2o``: the centralized reference solvers of the Gauss–Newton PGO paper.
 
-Chordal initialisation, RS (Algorithm 1) and PS (Algorithm 2) on a g2o file (EDGE_SE3:QUAT or
-EDGE_SE2), optionally the structural parameter ā; writes the optimised poses as g2o (VERTEX lines
+Chordal initialisation, RS (Algorithm 1) and PS (Algorithm 2) on a g2o or TORO file (EDGE_SE3:QUAT,
+EDGE_SE2, EDGE3 or EDGE2), optionally the structural parameter ā; writes the optimised poses as g2o (VERTEX lines
 + the original edges) and as a TUM trajectory, and a JSON report.  See ``docs/solvers.md``.
 """
 
@@ -25,7 +25,7 @@ from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.pgo.structure import structural_parameter
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
-from swarmpose.tools.formats.tum import write_tum
+from swarmpose.tools.formats.trajectory import write_tum
 
 
 def _non_negative(text: str) -> float:
@@ -49,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Solve a pose graph with the chordal initialisation, RS (Algorithm 1) and/or PS (Algorithm 2). "
         "Costs are f = Σ κ‖R_j − R_i R̃‖²_F + τ‖t_j − t_i − R_i t̃‖² (SE-Sync convention).",
     )
-    p.add_argument("file", help="g2o file (EDGE_SE3:QUAT or EDGE_SE2)")
+    p.add_argument("file", help="g2o or TORO file (EDGE_SE3:QUAT, EDGE_SE2, EDGE3 or EDGE2)")
     p.add_argument("--method", choices=METHODS, default="rs+ps", help="what to run (default: rs+ps)")
     p.add_argument("--init", choices=INITS, default="chordal",
                    help="start of RS/PS: chordal, or the file's VERTEX lines")
@@ -139,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         _write(args.out, write_g2o, graph, solution.t, solution.R)
         print(f"  wrote {args.out}")
     if args.tum:
-        _write(args.tum, write_tum, graph, solution.t, solution.R)
+        ids = np.arange(graph.n) if graph.ids is None else graph.ids  # TUM stamps: the vertex ids
+        _write(args.tum, write_tum, ids, solution.t, solution.R)
         print(f"  wrote {args.tum}")
     if args.json:
         _write(args.json, lambda path, text: Path(path).write_text(text), json.dumps(out, indent=2) + "\n")

@@ -1,15 +1,24 @@
-"""Errors of an estimate to ground truth, frame-free (the estimate lives in an arbitrary frame)."""
+"""Errors of an estimate to ground truth, frame-free (the estimate lives in an arbitrary frame).
+
+Two alignments: :func:`pose_error_to_truth` (the reports of the simulators and the observer) moves
+the estimate by the chordal mean of the rotations; :func:`absolute_pose_error` is evo's APE,
+``evo_ape --align``: positions aligned by Umeyama's method without scale (:func:`align_positions`).
+A ground-truth trajectory file goes with a pose graph by order (:func:`truth_for_graph`).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from swarmpose.consensus.consistency import fuse_graph
-from swarmpose.geometry import rotation
+from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.geometry import rotation, so2
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.tools.formats.trajectory import Trajectory, read_trajectory
 
 if TYPE_CHECKING:
     from swarmpose.families import Judge
@@ -65,6 +74,82 @@ def pose_error_to_truth(truth_t: np.ndarray, truth_R: np.ndarray, t: np.ndarray,
     return out
 
 
+def align_positions(truth_t: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rigid ``(R_a, t_a)`` minimising ``Σ_k ‖R_a t_k + t_a − truth_k‖²``: Umeyama (1991) without
+    scale, as ``evo_ape --align`` (``evo.core.geometry.umeyama_alignment``).
+
+    ``C = (1/n) Σ (truth_k − mean truth)(t_k − mean t)ᵀ = U D Vᵀ``, ``R_a = U S Vᵀ`` with
+    ``S = diag(1, …, 1, ±1)`` making ``det R_a = +1``, ``t_a = mean truth − R_a mean t``.  Positions
+    in ``d`` dimensions with fewer than ``d − 1`` singular values of C above machine epsilon (evo's
+    test: collinear in 3-D, all equal in 2-D) have no unique alignment: :class:`SwarmposeError`.
+    """
+    truth_t, t = np.asarray(truth_t, dtype=np.float64), np.asarray(t, dtype=np.float64)
+    d = t.shape[1]
+    mean_truth, mean_t = truth_t.mean(axis=0), t.mean(axis=0)
+    C = (truth_t - mean_truth).T @ (t - mean_t) / len(t)
+    U, D, Vt = np.linalg.svd(C)
+    if np.count_nonzero(D > np.finfo(np.float64).eps) < d - 1:
+        raise SwarmposeError(f"the {len(t)} positions are degenerate (collinear or coincident): "
+                             "no unique rigid alignment (Umeyama, as evo_ape --align)")
+    S = np.eye(d)
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0.0:
+        S[-1, -1] = -1.0
+    R_a = U @ S @ Vt
+    return R_a, mean_truth - R_a @ mean_t
+
+
+def _statistics(values: np.ndarray) -> dict[str, float]:
+    """evo's statistics of per-pose errors (its ``rmse`` is ``rms`` here)."""
+    return {"rms": float(np.sqrt(np.mean(values**2))), "mean": float(np.mean(values)),
+            "median": float(np.median(values)), "std": float(np.std(values)), "min": float(np.min(values)),
+            "max": float(np.max(values))}
+
+
+Poses = tuple[np.ndarray, np.ndarray] | Trajectory
+
+
+def _poses(poses: Poses) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(poses, Trajectory):
+        return poses.t, poses.R
+    t, R = poses
+    return np.asarray(t, dtype=np.float64), np.asarray(R, dtype=np.float64)
+
+
+def absolute_pose_error(truth: Poses, estimate: Poses) -> dict[str, Any]:
+    """The absolute pose error of ``estimate`` to ``truth`` — ``(t, R)`` pairs, ``(n, d)`` and
+    ``(n, d, d)``, or :class:`Trajectory` — as ``evo_ape --align`` gives it (``evo.core.metrics.APE``
+    after ``PoseTrajectory3D.align``).
+
+    The estimate is moved by :func:`align_positions` (``R̂'_k = R_a R̂_k``, ``t̂'_k = R_a t̂_k + t_a``);
+    then per pose the translation error ``‖t̂'_k − t_k‖`` (m) and the rotation error ``∠(R_kᵀ R̂'_k)``
+    (degrees), each summarised as rms, mean, median, std, min, max.
+    """
+    (truth_t, truth_R), (t, R) = _poses(truth), _poses(estimate)
+    if len(t) != len(truth_t):
+        raise SwarmposeError(f"the estimate has {len(t)} poses and the truth {len(truth_t)}")
+    R_a, t_a = align_positions(truth_t, t)
+    aligned_t, aligned_R = t @ R_a.T + t_a, R_a @ R
+    translation = np.linalg.norm(aligned_t - truth_t, axis=1)
+    angle = np.degrees(rotation.angle(np.swapaxes(truth_R, -1, -2) @ aligned_R))
+    return {"translation_m": _statistics(translation), "rotation_deg": _statistics(angle),
+            "alignment": "rigid: Umeyama without scale on the positions (evo_ape --align)"}
+
+
+def truth_for_graph(path: str | Path, graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
+    """The ground truth of ``graph``'s poses from a TUM or KITTI file: pose ``k`` of the file is
+    pose ``k`` of the graph (its vertices in id order), so the counts must agree.
+
+    Returns ``(t, R)`` in pose order: ``(n, 3)``, ``(n, 3, 3)`` for a 3-D graph; for a 2-D graph
+    only x, y and the yaw ``ψ = atan2(R₂₁, R₁₁)`` of the file's rotation (z, roll and pitch are
+    not compared), ``(n, 2)``, ``(n, 2, 2)``.
+    """
+    trajectory = read_trajectory(path)
+    if trajectory.n != graph.n:
+        raise InputError(str(path), None, f"{trajectory.n} poses but the graph has {graph.n}: pose k of the file "
+                                          "is pose k of the graph (its vertices in id order)")
+    if graph.dimension == 3:
+        return trajectory.t, trajectory.R
+    return trajectory.t[:, :2].copy(), so2.exp(np.arctan2(trajectory.R[:, 1, 0], trajectory.R[:, 0, 0]))
 
 
 def unless_diverged(errors: Callable[[], dict[str, Any] | None]) -> dict[str, Any] | None:

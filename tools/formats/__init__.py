@@ -1,1 +1,2 @@
-"""File formats swarmpose reads and writes: g2o pose graphs (:mod:`.g2o`), TUM trajectories (:mod:`.tum`)."""
+"""File formats swarmpose reads and writes: g2o and TORO pose graphs (:mod:`.g2o`, tags in :mod:`.tags`,
+information matrices in :mod:`.information`), TUM and KITTI trajectories (:mod:`.trajectory`)."""
