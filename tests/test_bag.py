@@ -204,7 +204,7 @@ def test_a_real_observation_is_recorded(tmp_path: Path) -> None:
         with BagRecorder(tmp_path / "run.mcap") as recorder:
             result = observe(ObserveOptions(namespace=ns, connect=(endpoint,), timeout_s=60, expected_agents=5),
                              abort=lambda: ", ".join(c.tail(2) for c in group.crashed()) or None,
-                             on_tick=recorder.tick)
+                             on_tick=[recorder.tick])
     report = result.report
     assert result.exit_code == 0, report.get("aborted")
     counts, messages = read_bag(tmp_path / "run.mcap")

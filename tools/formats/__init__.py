@@ -1,2 +1,3 @@
-"""File formats swarmpose reads and writes: g2o pose graphs (:mod:`.g2o`), TUM trajectories (:mod:`.tum`),
-ROS 2 bags (MCAP) of a team's estimates (:mod:`.bag`)."""
+"""File formats swarmpose reads and writes: g2o and TORO pose graphs (:mod:`.g2o`, tags in :mod:`.tags`,
+information matrices in :mod:`.information`), TUM and KITTI trajectories (:mod:`.trajectory`), ROS 2 bags
+(MCAP) of a team's estimates (:mod:`.bag`)."""
