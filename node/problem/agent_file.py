@@ -37,6 +37,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from swarmpose.errors import InputError, SwarmposeError, read_text
+from swarmpose.files import write_atomically
 from swarmpose.geometry import rotation
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.local import LocalProblem, local_problem
@@ -194,7 +195,7 @@ def agent_document(scenario: Scenario, agent: int) -> dict[str, Any]:
 
 def save_agent_file(scenario: Scenario, agent: int, path: str | Path) -> None:
     """Write agent ``agent``'s per-agent file (exact float reprs: loading gives its data back bit for bit)."""
-    Path(path).write_text(json.dumps(agent_document(scenario, agent), separators=(",", ":")) + "\n")
+    write_atomically(path, json.dumps(agent_document(scenario, agent), separators=(",", ":")) + "\n")
 
 
 def _read_json(path: str) -> Any:

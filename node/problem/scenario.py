@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.files import write_atomically
 from swarmpose.geometry import rotation
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.graph import PoseGraph, check_connected
@@ -105,7 +106,7 @@ class Scenario:
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
     """Write ``scenario`` as JSON (compact, one measurement per line for diffs)."""
     doc = scenario.to_dict()
-    Path(path).write_text(json.dumps(doc, separators=(",", ":")) + "\n")
+    write_atomically(path, json.dumps(doc, separators=(",", ":")) + "\n")
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -6,9 +6,9 @@ import argparse
 import json
 import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
+from swarmpose.files import write_atomically
 from swarmpose.runtime.flags import add_flags, from_namespace
 from swarmpose.tools.bench.distributed import DistributedBench, bench_distributed
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
@@ -26,7 +26,7 @@ def _progress(row: dict[str, Any]) -> None:
 def _emit(doc: Any, path: str | None, indent: int = 2) -> None:
     text = json.dumps(doc, indent=indent)
     if path:
-        Path(path).write_text(text + "\n")
+        write_atomically(path, text + "\n")
     else:
         print(text)
 
@@ -81,7 +81,7 @@ def _simulate(args: argparse.Namespace) -> int:
                   f"{r['rotation_deg']:<7.3g} {r['translation_m']:<8.3g} {r['relative_rotation_deg']:<9.3g} "
                   f"{r['measurement_relative_rotation_deg']:.3g}")
     if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+        write_atomically(args.json, json.dumps(doc, indent=1) + "\n")
     return 0
 
 
@@ -91,7 +91,7 @@ def _solve(args: argparse.Namespace) -> int:
     print(table(doc["datasets"]))
     print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
     if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
+        write_atomically(args.json, json.dumps(doc, indent=2) + "\n")
         print(f"wrote {args.json}")
     return 0
 

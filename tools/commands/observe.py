@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
+from swarmpose.files import write_atomically
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.tools.observe.observer import ObserveOptions
@@ -25,7 +25,7 @@ def add_observe_options(p: argparse.ArgumentParser) -> None:
 def write_report(path: str | None, report: dict) -> None:
     """The report as indented JSON at ``path`` (when given)."""
     if path:
-        Path(path).write_text(json.dumps(report, indent=2) + "\n")
+        write_atomically(path, json.dumps(report, indent=2) + "\n")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

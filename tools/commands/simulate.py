@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 from typing import Any
 
+from swarmpose.files import write_atomically
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.runtime.flags import add_flags, from_namespace
 from swarmpose.tools.simulation import SimulateOptions, simulate
@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
     result = simulate(scenario, options, source=args.scenario)
     doc = result.report
     if args.json:
-        Path(args.json).write_text(json.dumps(doc, indent=1) + "\n")
+        write_atomically(args.json, json.dumps(doc, indent=1) + "\n")
     if options.estimator == "gauss-newton":
         _print_gauss_newton(doc)
     else:

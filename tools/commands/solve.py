@@ -11,12 +11,12 @@ import argparse
 import json
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.files import write_atomically
 from swarmpose.pgo.cost import FULL, ISOTROPIC
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import INITS, METHODS, Solution, solve
@@ -142,5 +142,5 @@ def run(args: argparse.Namespace) -> int:
         _write(args.tum, write_tum, graph, solution.t, solution.R)
         print(f"  wrote {args.tum}")
     if args.json:
-        _write(args.json, lambda path, text: Path(path).write_text(text), json.dumps(out, indent=2) + "\n")
+        _write(args.json, write_atomically, json.dumps(out, indent=2) + "\n")
     return 0

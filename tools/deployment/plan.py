@@ -26,7 +26,6 @@ user dictionary and access-control roles hold only who may connect to it.
 from __future__ import annotations
 
 import json
-import os
 import secrets
 import shlex
 import shutil
@@ -34,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.files import write_atomically
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.security import Roles, team_policy
 from swarmpose.tools.deployment.certs import Pki, make_pki
@@ -94,13 +94,11 @@ def _dumps(value: Any, depth: int = 0) -> str:
 
 def _write_json5(path: Path, comment: list[str], doc: dict[str, Any]) -> None:
     header = "".join(f"// {line}\n" for line in comment)
-    path.write_text(header + _dumps(doc) + "\n")
+    write_atomically(path, header + _dumps(doc) + "\n")
 
 
 def _write_secret(path: Path, text: str) -> None:
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as out:
-        out.write(text)
+    write_atomically(path, text, mode=0o600)
 
 
 def _tls_section(inv: Inventory, cert: str | None, listen: bool) -> dict[str, Any]:
@@ -213,16 +211,17 @@ def _write_commands(directory: Path, what: str, background: list[list[str]],
     body = "".join(f"{shlex.join(argv)} &\nsleep 2\n" for argv in background)
     body += f"{shlex.join(foreground)}\n" if foreground else "wait\n"
     script = directory / "commands.sh"
-    script.write_text(
+    write_atomically(
+        script,
         "#!/bin/sh\n"
         f"# {what} (written by `swarmpose deploy plan`): one long-running process per line.\n"
         "# Paths are relative to this directory; Ctrl-C stops everything this script started.\n"
         "set -eu\n"
         'cd "$(dirname "$0")"\n'
         "trap 'trap - INT TERM EXIT; kill 0' INT TERM EXIT\n"
-        f"{body}"
+        f"{body}",
+        mode=0o755,
     )
-    script.chmod(0o755)
 
 
 def _readme(inv: Inventory, host: Host, inbound: list[str]) -> str:
@@ -289,14 +288,15 @@ def _write_host(inv: Inventory, scenario: Scenario, host: Host, d: Path, pki: Pk
     _write_commands(d, f"Host {host.name}", [router, *agents.values()])
     systemd = d / "systemd"
     systemd.mkdir()
-    (systemd / "swarmpose-router.service").write_text(
-        _unit(f"swarmpose Zenoh router (host {host.name})", inv, router, []))
-    (systemd / "swarmpose-agent@.service").write_text(
-        _unit(f"swarmpose agent %i (host {host.name})", inv, agent_argv(inv, "%i"), ["swarmpose-router.service"]))
+    write_atomically(systemd / "swarmpose-router.service",
+                     _unit(f"swarmpose Zenoh router (host {host.name})", inv, router, []))
+    write_atomically(systemd / "swarmpose-agent@.service",
+                     _unit(f"swarmpose agent %i (host {host.name})", inv, agent_argv(inv, "%i"),
+                           ["swarmpose-router.service"]))
     inbound = [f"{h.name} ({h.address})" for h in _linked_from(inv, host)]
     if inv.observer_router == host.name:
         inbound.append("the observer")
-    (d / "README.txt").write_text(_readme(inv, host, inbound))
+    write_atomically(d / "README.txt", _readme(inv, host, inbound))
     return {"name": host.name, "address": host.address, "dir": d.name, "agents": host.agents, "links": host.links,
             "router": router, "agent_commands": agents}
 
@@ -338,5 +338,5 @@ def write_plan(inv: Inventory, scenario: Scenario, out: str | Path) -> dict[str,
         "observer": (_write_observer(inv, scenario, root / "observer", pki, passwords)
                      if inv.observer_router is not None else None),
     }
-    (root / "plan.json").write_text(json.dumps(plan, indent=2) + "\n")
+    write_atomically(root / "plan.json", json.dumps(plan, indent=2) + "\n")
     return plan

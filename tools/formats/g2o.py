@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmpose.errors import GeometryError, InputError
+from swarmpose.files import write_atomically
 from swarmpose.geometry import so2, so3
 from swarmpose.problem.graph import PoseGraph
 
@@ -294,4 +295,4 @@ def write_g2o(path: str | Path, graph: PoseGraph, t: np.ndarray | None = None, R
     lines += [f"{etag} {ids[graph.i[k]]} {ids[graph.j[k]]} {_fmt(graph.t[k])} {_fmt(rot[k])} {_fmt(flat[k])}"
               for k in range(graph.m)]
     lines += [f"{FIX} {ids[v]}" for v in graph.fixed]
-    Path(path).write_text("\n".join(lines) + "\n")
+    write_atomically(path, "\n".join(lines) + "\n")
