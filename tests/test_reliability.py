@@ -157,3 +157,29 @@ def test_garbage_publisher_is_rejected_and_counted_and_the_run_converges(ring, t
     for dropped in neighbours_of_1:
         assert sum(dropped.values()) > 100 and {"msgpack", "schema"} <= dropped.keys()
     assert wait_until_gone(ns, 8.0) == []
+
+
+def test_restarted_agent_resumes_when_its_neighbours_answer_only_later(ring, tmp_path):
+    """The race made certain: agent 2's neighbours 1 and 3 are frozen (SIGSTOP, past the lease, so
+    their queryables are gone from the router) while it restarts, and come back seconds later; it
+    keeps asking through its start-up round and takes up the state they held for it."""
+    faults = _schedule(tmp_path, [{"at": 0.5, "action": "kill", "agent": 2},
+                                  {"at": 0.6, "action": "stop", "agent": 1},
+                                  {"at": 0.6, "action": "stop", "agent": 3},
+                                  {"at": 1.0, "action": "restart", "agent": 2},
+                                  {"at": 6.0, "action": "cont", "agent": 1},
+                                  {"at": 6.0, "action": "cont", "agent": 3}])
+    proc, report = _spawn(ring, tmp_path, "--rate", "20", "--faults", faults, timeout=90.0)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    restarted = report["faults"]["2"]
+    resume = restarted["resume"]
+    print(f"\nagent 2 resumed from iteration {restarted['resumed_from']}: {resume}")
+    # it asked while nobody could answer (more than one round), then 1 and 3 answered with its state
+    assert resume["outcome"] == "resumed" and resume["rounds"] >= 2 and resume["asked"] == [1, 3]
+    assert set(resume["held_by"]) <= {1, 3} and resume["held_by"]
+    assert restarted["resumed_from"] is not None and restarted["resumed_from"] > 0
+    # the others started with a fresh team: every neighbour answered, none held anything
+    for a in ("0", "1", "3", "4"):
+        other = report["faults"][a]["resume"]
+        assert other["outcome"] == "none held" and other["answered"] == other["asked"] and other["held_by"] == []
+    assert distance_to_equilibrium_set(ring, report) < 1e-6

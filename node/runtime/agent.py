@@ -3,10 +3,12 @@
 Lifecycle: open one session; declare the liveliness token ``swarmpose/<ns>/alive/<id>``,
 the ``meas`` and ``status`` queryables, one subscriber per neighbour's ``state``, and one
 queryable per neighbour's ``state`` key that serves the last state this agent accepted
-from that neighbour; take up the estimate again if a neighbour still holds this agent's
-last state (a restart); run the start-up round (query every neighbour's ``meas`` until
-all have answered); then loop at the agent's own rate, each step using the latest state
-received from each neighbour — no barrier, no global clock — and publish the estimate.
+from that neighbour (or answers that it holds none); run the start-up round — query every
+neighbour's ``meas`` until all have answered and, at the same time, its own ``state`` key
+until the neighbours have said whether they hold its last state, taking it up if one does
+(a restart; :mod:`swarmpose.runtime.resume`); then loop at the agent's own rate, each step
+using the latest state received from each neighbour — no barrier, no global clock — and
+publish the estimate.
 SIGINT/SIGTERM (or the parent's exit with ``--watch-parent``) undeclare everything and
 close the session.
 
@@ -36,6 +38,7 @@ from swarmpose.runtime import wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
 from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.runtime.resume import Resumption, holder_tag
 from swarmpose.runtime.security import Security
 from swarmpose.runtime.telemetry import Telemetry
 
@@ -49,7 +52,7 @@ LOCKSTEP_HEARTBEAT_S = 1.0
 # NEWS_WAIT_S (stop requests, heartbeat) — or IDLE_WAIT_S while injected delays hold states back.
 IDLE_WAIT_S = 0.0005
 NEWS_WAIT_S = 0.05
-RESUME_QUERY_TIMEOUT_S = 1.0
+STARTUP_QUERY_TIMEOUT_S = 1.0
 INTERVAL_SMOOTHING = 0.9
 # Neighbour values up to this many of the agent's own step intervals old count as fresh.
 FRESH_INTERVALS = 2.0
@@ -103,6 +106,7 @@ class Agent:
         self.iteration = 0
         self.phase = "handshake"
         self.resumed_from: int | None = None
+        self.resumption = Resumption(self.me, self.neighbours, estimator.decode_state, options.resume)
         self.stopping = threading.Event()  # set by stop(), a signal or the parent's exit
         self._news = threading.Event()  # set when a neighbour's state is accepted
         self._rate = 0.0
@@ -130,9 +134,12 @@ class Agent:
             query.reply(f"{self.prefix}/agent/{self.me}/estimate", payload)
 
     def _on_held_state_query(self, j: int, query: zenoh.Query) -> None:
+        """Serve ``j`` the last state accepted from it, or say explicitly that there is none."""
         payload = self.table.held_payload(j)
         if payload is not None:
-            query.reply(f"{self.prefix}/agent/{j}/state", payload)
+            query.reply(f"{self.prefix}/agent/{j}/state", payload, attachment=holder_tag(self.me))
+        else:
+            query.reply_err(holder_tag(self.me))
 
     def status(self) -> dict[str, Any]:
         """What ``status`` serves: iteration, rate, neighbours heard and stale, counters."""
@@ -149,56 +156,70 @@ class Agent:
             "stale": self.table.stale(self.options.stale_after_s),
             "residual": float(self.estimator.residual()) if self.phase == "running" else None,
             "resumed_from": self.resumed_from,
+            "resume": self.resumption.report(),
             "counters": counters,
             "pid": os.getpid(),
         }
 
     # -- start-up -------------------------------------------------------------------------
-    def resume(self, session: zenoh.Session) -> None:
-        """Take up the last state a neighbour still holds for this agent, if any."""
-        best = None
-        for reply in session.get(f"{self.prefix}/agent/{self.me}/state", timeout=RESUME_QUERY_TIMEOUT_S):
-            if reply.ok is None:
-                continue
-            msg = self.estimator.decode_state(reply.ok.payload.to_bytes(), self.me)
-            if isinstance(msg, wire.Rejected):
-                self.table.count_drop(f"resume_{msg.reason}")
-            elif best is None or msg.stamp > best.stamp:
-                best = msg
-        if best is not None:
-            self.estimator.resume(best)
-            self.iteration = best.k
-            self.resumed_from = best.k
-
     def handshake(self, session: zenoh.Session, publish: Callable[[], None]) -> bool:
-        """Query every neighbour's raw measurements until all have answered (any start order)."""
+        """The start-up round: ask every silent neighbour for its raw measurements, and (until
+        :attr:`resumption` is settled) every neighbour for this agent's held state, round after
+        round until all have answered, in any start order; False if stopped meanwhile.
+
+        Nothing is published before the resumption is settled: a neighbour would accept the
+        new incarnation's state and hold it in place of the one this agent is asking for.
+        """
         pending = set(self.neighbours) if self.estimator.handshake else set()
         answers: dict[int, Any] = {}
         deadline = time.monotonic() + self.options.handshake_timeout_s
-        while pending and not self.stopping.is_set():
+        while (pending or not self.resumption.settled) and not self.stopping.is_set():
+            own = (None if self.resumption.settled else
+                   session.get(f"{self.prefix}/agent/{self.me}/state", timeout=STARTUP_QUERY_TIMEOUT_S,
+                               consolidation=zenoh.ConsolidationMode.NONE))
             # Ask every silent neighbour at once; each reply handler is drained afterwards.
-            queries = {j: session.get(f"{self.prefix}/agent/{j}/meas", timeout=1.0) for j in sorted(pending)}
-            for j, replies in queries.items():
-                for reply in replies:
-                    if reply.ok is None:
-                        continue
-                    msg = self.estimator.decode_measurements(reply.ok.payload.to_bytes(), j)
-                    if isinstance(msg, wire.Rejected):
-                        self.table.count_drop(f"meas_{msg.reason}")
-                    else:
-                        answers[j] = msg
-            pending -= answers.keys()
-            publish()
-            if pending and time.monotonic() > deadline:
-                raise SwarmposeError(
-                    f"agent {self.me}: neighbours {sorted(pending)} did not answer the start-up round "
-                    f"within {self.options.handshake_timeout_s:g} s")
-            if pending:
+            queries = {j: session.get(f"{self.prefix}/agent/{j}/meas", timeout=STARTUP_QUERY_TIMEOUT_S)
+                       for j in sorted(pending)}
+            if own is not None:
+                self.resumption.take(own, self.table.count_drop)
+                self._resume_if_settled()
+            pending -= self._measurements(queries, answers)
+            if self.resumption.settled:
+                publish()
+            if time.monotonic() > deadline:
+                self.resumption.time_out()
+                self._resume_if_settled()
+                if pending:
+                    raise SwarmposeError(
+                        f"agent {self.me}: neighbours {sorted(pending)} did not answer the start-up round "
+                        f"within {self.options.handshake_timeout_s:g} s")
+            elif pending or not self.resumption.settled:
                 self.stopping.wait(HANDSHAKE_RETRY_S)
-        if pending:
+        if pending or not self.resumption.settled:
             return False
         self.estimator.start(answers)
         return True
+
+    def _measurements(self, queries: dict[int, Any], answers: dict[int, Any]) -> set[int]:
+        """Drain the ``meas`` queries into ``answers``; the neighbours that answered validly."""
+        for j, replies in queries.items():
+            for reply in replies:
+                if reply.ok is None:
+                    continue
+                msg = self.estimator.decode_measurements(reply.ok.payload.to_bytes(), j)
+                if isinstance(msg, wire.Rejected):
+                    self.table.count_drop(f"meas_{msg.reason}")
+                else:
+                    answers[j] = msg
+        return set(answers)
+
+    def _resume_if_settled(self) -> None:
+        """Take up the newest held state once the resumption is settled with one (once)."""
+        best = self.resumption.best
+        if self.resumption.settled and best is not None and self.resumed_from is None:
+            self.estimator.resume(best)
+            self.iteration = best.k
+            self.resumed_from = best.k
 
     # -- main loop ------------------------------------------------------------------------
     def run(self) -> int:
@@ -227,8 +248,6 @@ class Agent:
                 publisher.put(self.estimator.state_payload(self.incarnation, self.iteration, time.time()))
 
             try:
-                if self.options.resume:
-                    self.resume(session)
                 if self.handshake(session, publish) and not self.stopping.is_set():
                     self.phase = "running"
                     self._loop(publish, telemetry)

@@ -286,7 +286,7 @@ class Observer:
             "events": [{"t": t, "event": kind, "agent": a} for t, kind, a in self.feed.event_log()],
             "history": [{"t": t, "log10_distance": h} for t, h in self.history[::10]],
             "faults": {str(a): {**s.get("counters", {}), "stale": s.get("stale"), "resumed_from": s.get("resumed_from"),
-                                "inc": s.get("inc")} for a, s in sorted(status.items())},
+                                "resume": s.get("resume"), "inc": s.get("inc")} for a, s in sorted(status.items())},
         }
         if judge is not None and set(ids) <= self.estimates.keys():
             out["equilibrium"] = judge.reference_report(self.estimates)
