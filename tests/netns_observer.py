@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import threading
 import time
 
 from swarmpose.consensus.judge import ConsensusJudge
 from swarmpose.runtime import zconfig
+from swarmpose.runtime.lifecycle import stop_on_signals
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.tools.observe.feed import TeamFeed
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
@@ -32,8 +32,7 @@ def main() -> int:
     add_security_options(p)
     args = p.parse_args()
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+    stop_on_signals(stop)
     conf = zconfig.client_config([], args.config, security=security_from_args(args))
     with zconfig.open_session(conf, "netns observer") as session:
         feed = TeamFeed(session, args.namespace)

@@ -12,9 +12,22 @@ POLL_S = 0.2
 
 
 def stop_on_signals(stop: threading.Event) -> None:
-    """SIGINT/SIGTERM set ``stop``; the main loop then closes its Zenoh session and returns."""
+    """SIGINT/SIGTERM set ``stop``; the main loop then closes its Zenoh session and returns.
+
+    The handler does not call ``stop.set()`` itself: Python runs a signal handler in the main
+    thread between two bytecodes, and if that thread is inside ``stop.wait()`` at that moment
+    — where the agent's, router's and streaming observer's main threads spend their time —
+    it may hold the event's internal (non-reentrant) lock, so ``set()`` would wait for the
+    lock its own thread holds, forever (py-spy showed ``Event.set`` under ``Condition.wait``
+    in a hung observer; cpython issue 126434 is the same trap with multiprocessing's Event).
+    A short-lived thread sets the event instead, once the main thread has let the lock go.
+    """
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, lambda *_: _set_from_another_thread(stop))
+
+
+def _set_from_another_thread(event: threading.Event) -> None:
+    threading.Thread(target=event.set, name="stop-on-signal", daemon=True).start()
 
 
 def watch_parent(parent_pid: int, stop: threading.Event) -> None:
