@@ -58,7 +58,8 @@ def test_no_answer_keeps_it_pending_and_the_deadline_times_it_out():
     r.take(cast(Any, [nothing(1)]), drops.append)
     assert r.outcome == PENDING and not r.settled and r.report()["answered"] == [1]
     r.time_out()
-    assert r.report() == {"outcome": TIMED_OUT, "asked": [1, 3], "answered": [1], "held_by": [], "rounds": 2}
+    assert r.report() == {"outcome": TIMED_OUT, "asked": [1, 3], "answered": [1], "held_by": [], "rounds": 2,
+                          "source": None}
 
 
 def test_every_neighbour_holding_nothing_settles_it_without_a_state():

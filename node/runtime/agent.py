@@ -34,10 +34,10 @@ from typing import Any
 import zenoh
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.runtime import wire, zconfig
+from swarmpose.runtime import state_file, wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
-from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.runtime.neighbours import NeighbourTable, is_newer
 from swarmpose.runtime.resume import Resumption, holder_tag
 from swarmpose.runtime.security import Security
 from swarmpose.runtime.telemetry import Telemetry
@@ -90,6 +90,7 @@ class RuntimeOptions:
     pause: Pause | None = None
     telemetry_dir: str | None = None
     resume: bool = True
+    state_dir: str | None = None
 
 
 class Agent:
@@ -111,6 +112,22 @@ class Agent:
         self._news = threading.Event()  # set when a neighbour's state is accepted
         self._rate = 0.0
         self._meas_payload = estimator.meas_payload()
+        self.store, self.saved = self._state_file(options)
+
+    def _state_file(self, options: RuntimeOptions) -> tuple[state_file.StateStore | None, state_file.Saved | None]:
+        """``--state-dir``: the store that keeps this agent's file current, and what the file held
+        (read only when resuming; a file that is not this agent's raises, naming it and why)."""
+        if options.state_dir is None:
+            return None, None
+        digest = state_file.fingerprint(type(self.estimator).__name__, self._meas_payload)
+        path = state_file.state_path(options.state_dir, self.me)
+        saved = state_file.load_state(path, self.me, digest, self.estimator.decode_state) if options.resume else None
+        if saved is not None:
+            self.table.restore_counters(saved.counters)
+            injected = saved.counters.get("injected_loss")
+            if isinstance(injected, int) and injected >= 0:
+                options.faults.injected_drops += injected
+        return state_file.StateStore(path, self.me, digest), saved
 
     def stop(self) -> None:
         """Ask :meth:`run` to return (safe from any thread, or a signal handler)."""
@@ -214,12 +231,31 @@ class Agent:
         return set(answers)
 
     def _resume_if_settled(self) -> None:
-        """Take up the newest held state once the resumption is settled with one (once)."""
-        best = self.resumption.best
-        if self.resumption.settled and best is not None and self.resumed_from is None:
-            self.estimator.resume(best)
-            self.iteration = best.k
-            self.resumed_from = best.k
+        """Once the resumption is settled, take up the newest of the state file's state and the
+        copies the neighbours hold (the replay rule; the file wins a tie), if any (once)."""
+        r = self.resumption
+        if not r.settled or r.source is not None:
+            return
+        held, saved = r.best, self.saved
+        if saved is not None and (held is None or is_newer(saved.state, held)):
+            r.source, restore, k = "state file", saved.restore, saved.state.k
+        elif held is not None:
+            r.source, restore, k = "neighbours", held, held.k
+        else:
+            r.source = "none"
+            return
+        self.estimator.resume(restore)
+        self.iteration = self.resumed_from = k
+
+    def _persist(self) -> None:
+        """``--state-dir``: this iteration's state and counters to the file (before it is published)."""
+        if self.store is None:
+            return
+        counters = self.table.counters()
+        counters["injected_loss"] = self.options.faults.injected_drops
+        self.store.save(self.incarnation, self.iteration, time.time(),
+                        self.estimator.state_payload(self.incarnation, self.iteration, time.time()),
+                        self.estimator.estimate_payload(), counters)
 
     # -- main loop ------------------------------------------------------------------------
     def run(self) -> int:
@@ -260,6 +296,8 @@ class Agent:
                     subscriber.undeclare()
                 if telemetry is not None:
                     telemetry.close()
+                if self.store is not None:
+                    self.store.close()
         return 0
 
     def _loop(self, publish: Callable[[], None], telemetry: Telemetry | None) -> None:
@@ -325,6 +363,7 @@ class Agent:
         clock.used_version = version
         self.iteration += 1
         clock.window_count += 1
+        self._persist()
         if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
             publish()
             clock.last_publish = time.monotonic()

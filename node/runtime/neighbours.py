@@ -23,6 +23,12 @@ from swarmpose.runtime import wire
 Decoder = Callable[[bytes, int], Any]
 
 
+def is_newer(msg: Any, last: Any) -> bool:
+    """The replay rule: the same or a higher iteration of the same incarnation, or a new
+    incarnation stamped later (a restarted sender)."""
+    return bool(msg.k >= last.k if msg.inc == last.inc else msg.stamp > last.stamp)
+
+
 class NeighbourTable:
     """Latest accepted state of each neighbour, with counters; safe across threads."""
 
@@ -51,16 +57,26 @@ class NeighbourTable:
                 self.dropped["unknown_sender"] += 1
                 return False
             last = self._latest.get(key_id)
-            if last is not None:
-                newer = msg.k >= last.k if msg.inc == last.inc else msg.stamp > last.stamp
-                if not newer:
-                    self.dropped["replay"] += 1
-                    return False
+            if last is not None and not is_newer(msg, last):
+                self.dropped["replay"] += 1
+                return False
             self._latest[key_id] = msg
             self._payloads[key_id] = payload
             self._received_at[key_id] = time.monotonic()
             self.version += 1
             return True
+
+    def restore_counters(self, counters: dict[str, Any]) -> None:
+        """Continue the receive counters of a previous run (a state file's); bad entries are skipped."""
+        with self._lock:
+            for name in ("received", "bytes"):
+                value = counters.get(name)
+                if isinstance(value, int) and value >= 0:
+                    setattr(self, name, getattr(self, name) + value)
+            dropped = counters.get("dropped")
+            for reason, count in (dropped.items() if isinstance(dropped, dict) else ()):
+                if isinstance(reason, str) and isinstance(count, int) and count >= 0:
+                    self.dropped[reason] += count
 
     def count_drop(self, reason: str) -> None:
         with self._lock:

@@ -25,7 +25,7 @@ from typing import Any
 import zenoh
 
 from swarmpose.runtime import wire
-from swarmpose.runtime.neighbours import Decoder
+from swarmpose.runtime.neighbours import Decoder, is_newer
 
 PENDING, RESUMED, NONE_HELD, TIMED_OUT, DISABLED = "pending", "resumed", "none held", "timed out", "disabled"
 MAX_TAG_BYTES = 12
@@ -47,7 +47,8 @@ class Resumption:
     """What a starting agent learnt from its neighbours about its own last state.
 
     :meth:`take` reads the replies of one query; :attr:`settled` says whether the start-up
-    round may stop asking; :attr:`best` is the newest valid copy (by stamp), if any;
+    round may stop asking; :attr:`best` is the newest valid copy (the replay rule:
+    :func:`~swarmpose.runtime.neighbours.is_newer`), if any;
     :meth:`report` is the ``resume`` entry of the agent's status.
     """
 
@@ -60,6 +61,7 @@ class Resumption:
         self.held_by: set[int] = set()
         self.best: Any = None
         self.rounds = 0
+        self.source: str | None = None  # what the agent took up: "neighbours", "state file" or "none"
 
     @property
     def settled(self) -> bool:
@@ -91,7 +93,7 @@ class Resumption:
             count_drop(f"resume_{msg.reason}")
             return
         self.held_by.add(holder)
-        if self.best is None or msg.stamp > self.best.stamp:
+        if self.best is None or not is_newer(self.best, msg):
             self.best = msg
 
     def time_out(self) -> None:
@@ -100,9 +102,9 @@ class Resumption:
             self.outcome = TIMED_OUT
 
     def report(self) -> dict[str, Any]:
-        """``{"outcome", "asked", "answered", "held_by", "rounds"}`` (status ``resume``)."""
+        """``{"outcome", "asked", "answered", "held_by", "rounds", "source"}`` (status ``resume``)."""
         return {"outcome": self.outcome, "asked": self.asked, "answered": sorted(self.answered),
-                "held_by": sorted(self.held_by), "rounds": self.rounds}
+                "held_by": sorted(self.held_by), "rounds": self.rounds, "source": self.source}
 
 
 def _bytes(value: zenoh.ZBytes | None) -> bytes | None:

@@ -36,7 +36,10 @@ class FaultSettings:
     telemetry: str | None = flag(None, "--telemetry", "append a per-iteration CSV to DIR/agent_<id>.csv",
                                  metavar="DIR")
     no_resume: bool = flag(False, "--no-resume", "start from the scenario's initial estimate even if neighbours "
-                           "hold a newer one", switch=True)
+                           "(or the --state-dir file) hold a newer one", switch=True)
+    state_dir: str | None = flag(None, "--state-dir", "keep this agent's latest state and counters in "
+                                 "DIR/agent-<id>.json and start from it when it is newer than what the neighbours "
+                                 "hold (a file of another agent, team or format is refused)", metavar="DIR")
 
 
 @dataclass(frozen=True)
@@ -97,7 +100,7 @@ class AgentSettings:
             lease_ms=self.lease_ms, handshake_timeout_s=handshake_timeout_s, stale_after_s=f.stale_after,
             faults=ReceiveFaults(f.loss, Delay.parse(f.delay) if f.delay else Delay(), seed),
             pause=Pause.parse(f.pause_after) if f.pause_after else None, telemetry_dir=f.telemetry,
-            resume=not f.no_resume, security=security)
+            resume=not f.no_resume, state_dir=f.state_dir, security=security)
 
 
 def make_agent(data: AgentData, settings: AgentSettings = AgentSettings(), **connection: Any) -> Agent:

@@ -277,6 +277,16 @@ class BlockAgent:
             self._advance()
         return AgentStep(phase, settled, change, report, self.phase)
 
+    def restore(self, own: PoseState) -> None:
+        """Continue a Gauss–Newton phase from all own poses saved earlier (a restart with a state
+        file): the poses, the version, and the phase; it is not settled until it steps again."""
+        slots = self.local.own_slots(own.ids)
+        t, R = self.local.initial_t.copy(), self.local.initial_R.copy()
+        t[slots], R[slots] = own.t, own.R
+        self._init = None
+        self._gn = BlockGaussNewton(self.local, t, R, self.options.settled_decrease)
+        self.phase, self.version, self.settled, self._phase_steps = GAUSS_NEWTON, own.k, False, 0
+
     def _advance(self) -> None:
         assert self._init is not None
         if self.phase == ROTATION:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+
 from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
 from swarmpose.gauss_newton.messages import (
     PoseMeasurementSet,
@@ -14,6 +16,7 @@ from swarmpose.gauss_newton.messages import (
     encode_pose_state,
     pose_measurements,
 )
+from swarmpose.gauss_newton.phases import GAUSS_NEWTON
 from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.runtime.wire import Rejected
 
@@ -64,9 +67,13 @@ class BlockEstimator:
         """Nothing to exchange: the local graph came with the agent's own data."""
 
     def resume(self, own_state: PoseState) -> None:
-        """A restarted agent continues its version numbers (the agent loop does) but not its poses:
-        its state messages carry only separator poses, so it starts again from its initial
-        estimate and the block updates pull it back (they never raise the cost)."""
+        """A restarted agent continues its version numbers (the agent loop does); its poses only
+        from a message that has all of them in the Gauss–Newton phase — its own ``estimate`` reply
+        kept in its ``--state-dir`` file (:meth:`BlockAgent.restore`).  Its neighbours hold only
+        its separator poses: from those, and from a state saved during the chordal start, it starts
+        again from its initial estimate and the block updates pull it back (they never raise the cost)."""
+        if own_state.phase == GAUSS_NEWTON and np.array_equal(np.sort(own_state.ids), self.local.poses):
+            self.gn.restore(own_state)
 
     def step(self, latest: Mapping[int, PoseState], scale: float = 1.0) -> None:
         for msg in latest.values():
