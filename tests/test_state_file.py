@@ -100,3 +100,29 @@ def test_fsync_at_most_once_a_period(tmp_path, monkeypatch):
     store.close()
     assert calls[0] and calls[-1]  # the first save and the clean shutdown
     assert sum(calls[:-1]) == 3  # at t = 0, 1.05 and 2.05 of 0 … 2.65 s: one fsync a second at most
+
+
+def test_the_block_method_takes_its_poses_back_only_from_all_of_them_in_gauss_newton():
+    from swarmpose.gauss_newton.block.estimator import BlockEstimator
+    from swarmpose.gauss_newton.messages import decode_pose_state, encode_pose_state
+    from swarmpose.gauss_newton.phases import GAUSS_NEWTON, ROTATION
+    from tests.test_gauss_newton_team import trajectory_team
+
+    local = trajectory_team()[0].locals[1]
+    moved_t = local.initial_t + 0.25  # saved poses that differ from the initial estimate
+    def saved(phase: str, ids: np.ndarray) -> Any:
+        slots = local.own_slots(ids)
+        payload = encode_pose_state(local.agent, 0, 42, 0.0, phase, True, ids, moved_t[slots], local.initial_R[slots])
+        return decode_pose_state(payload, local.agent, local.dimension)
+
+    separators = np.unique(np.concatenate(list(local.sends.values())))
+    for phase, ids in ((GAUSS_NEWTON, separators), (ROTATION, local.poses)):  # not all poses / chordal start
+        fresh = BlockEstimator(local)
+        fresh.resume(saved(phase, ids))
+        assert fresh.gn.phase == ROTATION and fresh.gn.version == 0
+        assert np.array_equal(fresh.gn.estimate()[0], local.initial_t)
+    restored = BlockEstimator(local)
+    restored.resume(saved(GAUSS_NEWTON, local.poses))
+    t, R = restored.gn.estimate()
+    assert restored.gn.phase == GAUSS_NEWTON and restored.gn.version == 42 and not restored.gn.settled
+    assert np.array_equal(t, moved_t) and np.array_equal(R, local.initial_R)
