@@ -7,9 +7,9 @@ import functools
 import json
 import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
+from swarmpose.files import write_atomically
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import output_file, positive, positive_int
 from swarmpose.runtime.security import add_security_options, security_from_args
@@ -43,7 +43,7 @@ def write_report(path: str | None, report: dict[str, Any]) -> None:
     if path == "-":
         sys.stdout.write(text)
     else:
-        Path(path).write_text(text)
+        write_atomically(path, text)
 
 
 def live_view(args: argparse.Namespace) -> tuple[bool, Progress]:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmpose.errors import InputError
+from swarmpose.files import write_atomically
 from swarmpose.geometry import so2, so3
 from swarmpose.tools.formats.text import data_lines, read_text
 
@@ -154,12 +155,12 @@ def write_tum(path: str | Path, stamps: np.ndarray, t: np.ndarray, R: np.ndarray
         q = so3.to_quaternion(R)
     xyz, _ = _three_d(t, R)
     rows = np.column_stack([xyz, q])
-    Path(path).write_text("".join(f"{_stamp(stamps[k])} {_fmt(rows[k])}\n" for k in range(len(rows))))
+    write_atomically(path, "".join(f"{_stamp(stamps[k])} {_fmt(rows[k])}\n" for k in range(len(rows))))
 
 
 def write_kitti(path: str | Path, t: np.ndarray, R: np.ndarray) -> None:
     """Write the row-major 3×4 ``[R | t]`` of every pose, one a line; 2-D poses at z = 0 rotated about z."""
     xyz, R3 = _three_d(t, R)
     rows = np.concatenate([R3, xyz[:, :, None]], axis=2).reshape(len(xyz), 12)
-    Path(path).write_text("".join(f"{_fmt(row)}\n" for row in rows))
+    write_atomically(path, "".join(f"{_fmt(row)}\n" for row in rows))
 

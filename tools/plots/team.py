@@ -9,6 +9,7 @@ lives in a frame of its own.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
@@ -20,6 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.files import write_atomically
 from swarmpose.tools.evaluation.truth import rigid_alignment
 from swarmpose.tools.plots.inputs import Curve, Picture, Poses
 
@@ -44,8 +46,10 @@ def new_figure(width: float, height: float) -> Figure:
 
 def save_png(fig: Figure, path: str | Path) -> None:
     """Write ``fig`` as PNG at :data:`DPI`; an unwritable path is a one-line error."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=DPI, format="png")
     try:
-        fig.savefig(path, dpi=DPI, format="png")
+        write_atomically(path, buffer.getvalue())
     except OSError as exc:
         raise SwarmposeError(f"cannot write {path}: {exc.strerror}") from None
 
