@@ -1,15 +1,15 @@
 """Files written whole or not at all: :func:`write_atomically`.
 
-Every report and exported file swarmpose writes (observer and benchmark JSON, scenarios,
-per-agent files, g2o, TUM and KITTI exports, PNG figures, deployment plans, agent state files)
-goes through this one function (a ROS 2 bag is the exception: it is streamed during the run, and
-MCAP's chunked layout lets ``mcap recover`` read what a killed run left).  It writes a temporary file in the target's own directory, flushes it (and, unless
-told otherwise, fsyncs it), then renames it over the target with :func:`os.replace`, which
-POSIX makes atomic within a file system.  So a process killed mid-write (SIGKILL, a crash,
-Ctrl-C) leaves either the old file or the new one, never a truncated mix; at worst a hidden
-``.<name>.<pid>.<random>.tmp`` file is left beside it.  A symbolic link is followed (the file
-it names is replaced, the link stays); a target that exists but is no regular file (``/dev/stdout``,
-a FIFO) is written in place, since nothing could be renamed over it.
+Every report and exported file swarmpose writes (observer and benchmark JSON, scenarios, per-agent
+files, g2o, TUM and KITTI exports, PNG figures, deployment plans, agent state files) goes through
+this one function (a ROS 2 bag is the exception: it is streamed during the run, and MCAP's chunked
+layout lets ``mcap recover`` read what a killed run left). It writes a temporary file in the
+target's own directory, flushes it (and, unless told otherwise, fsyncs it), then renames it over
+the target with :func:`os.replace`, which POSIX makes atomic within a file system. So a process
+killed mid-write (SIGKILL, a crash, Ctrl-C) leaves either the old file or the new one, never a
+truncated mix; at worst a hidden ``.<name>.<pid>.<random>.tmp`` file is left beside it. A symbolic
+link is followed (the file it names is replaced, the link stays); a target that exists but is no
+regular file (``/dev/stdout``, a FIFO) is written in place, since nothing could be renamed over it.
 """
 
 from __future__ import annotations

@@ -19,8 +19,9 @@ from PIL import Image
 
 from swarmpose.geometry import so3
 from swarmpose.problem.scenario import save_scenario
+from swarmpose.tools.evaluation.truth import truth_for_poses
 from swarmpose.tools.formats.g2o import write_g2o
-from swarmpose.tools.plots.inputs import Poses, read_truth
+from swarmpose.tools.plots.inputs import Poses
 from swarmpose.tools.plots.team import align_to_truth
 from swarmpose.tools.scenarios.generators import paper_ring
 from tests.runtime_helpers import spawn_team
@@ -201,11 +202,11 @@ TUM_LINE = "0 0 0 0 0 0 0 1"
      "--truth and --graph apply to run reports"),
     ({"r.json": "REPORT2D"}, ["r.json", "--plane", "xz"], "--plane xz needs a 3-D team"),
     ({"r.json": "REPORT", "t.txt": "9 0 0 0 0 0 0 1\n"}, ["r.json", "--truth", "t.txt"],
-     "the truth shares no pose id"),
+     "1 poses for 4: a truth file's poses are matched by id"),
     ({"r.json": "REPORT", "t.txt": "0 0 0 0 0 0 1\n"}, ["r.json", "--truth", "t.txt"],
-     "t.txt:1: has 7 numbers; expected 8"),
+     "t.txt:1: 7 numbers: a trajectory line has 8"),
     ({"r.json": "REPORT", "t.txt": "0.5 0 0 0 0 0 0 1\n"}, ["r.json", "--truth", "t.txt"],
-     "t.txt:1: TUM first field is the pose id"),
+     "t.txt: 1 poses for 4"),
     ({"r.json": "REPORT", "g.g2o": "VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 9 0 0 0 0 0 0 1\n"
       "EDGE_SE3:QUAT 0 9 1 0 0 0 0 0 1 " + " ".join(["1", "0", "0", "0", "0", "0", "1", "0", "0", "0", "0", "1",
                                                       "0", "0", "0", "1", "0", "0", "1", "0", "1"]) + "\n"},
@@ -235,22 +236,26 @@ def test_an_output_that_is_no_png_or_cannot_be_written_is_a_usage_error(run_cli:
 
 
 @settings(max_examples=25, deadline=None)
-@given(n=st.integers(1, 8), seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["tum", "kitti"]))
+@given(n=st.integers(1, 8), seed=st.integers(0, 2**32 - 1), kind=st.sampled_from(["tum", "kitti", "stamped"]))
 def test_tum_and_kitti_truth_reads_back(n: int, seed: int, kind: str) -> None:
+    """A TUM file stamped with pose ids is matched by id (any row order), a KITTI file and a TUM file
+    of real stamps by order; the truth of every pose comes back exactly."""
     rng = np.random.default_rng(seed)
     t, R = rng.normal(0, 50, (n, 3)), so3.random_rotations(rng, n)
     ids = np.sort(rng.choice(1000, size=n, replace=False)) if kind == "tum" else np.arange(n)
-    if kind == "tum":
-        rows = np.column_stack([ids, t, so3.to_quaternion(R)])
-    else:
+    rows_order = rng.permutation(n) if kind == "tum" else np.arange(n)
+    if kind == "kitti":
         rows = np.concatenate([R, t[:, :, None]], axis=2).reshape(n, 12)
+    else:
+        stamps = ids.astype(float) if kind == "tum" else 1.6e9 + 0.1 * np.arange(n) + 0.05
+        rows = np.column_stack([stamps, t, so3.to_quaternion(R)])[rows_order]
     text = "# a comment\n\n" + "\n".join(" ".join(repr(float(v)) for v in row) for row in rows) + "\n"
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"truth.{kind}"
         path.write_text(text)
-        truth, edges = read_truth(str(path))
-    assert edges is None and np.array_equal(truth.ids, ids)
-    assert np.array_equal(truth.t, t) and np.abs(truth.R - R).max() <= 1e-12
+        truth = truth_for_poses(path, ids, 3)
+    assert truth.edges is None
+    assert np.abs(truth.t - t).max() <= 1e-9 * max(1.0, np.abs(t).max()) and np.abs(truth.R - R).max() <= 1e-12
 
 
 def test_an_estimate_moved_rigidly_aligns_back_onto_the_truth() -> None:

@@ -101,7 +101,8 @@ def test_degenerate_positions_have_no_alignment() -> None:
 def test_truth_for_a_3d_graph_and_the_error_of_its_solution(tmp_path: Path) -> None:
     graph, t_true, R_true = random_graph(np.random.default_rng(9), n=30, loops=30, rot_std=0.02, trans_std=0.05)
     write_kitti(tmp_path / "truth.kitti", t_true, R_true)
-    t, R = truth_for_graph(tmp_path / "truth.kitti", graph)
+    truth = truth_for_graph(tmp_path / "truth.kitti", graph)
+    t, R = truth.t, truth.R
     assert np.array_equal(t, t_true) and np.abs(R - R_true).max() < 1e-15
     solution = solve(graph)
     errors = absolute_pose_error((t, R), (solution.t, solution.R))
@@ -120,7 +121,8 @@ def test_truth_for_a_2d_graph_keeps_x_y_and_yaw(tmp_path: Path) -> None:
     R3 = so3.from_roll_pitch_yaw(np.column_stack([rng.normal(0, 0.1, (12, 2)), so2.log(R_true)]))  # R_z R_y R_x
     t3 = np.column_stack([t_true, rng.normal(0, 1, 12)])
     write_tum(tmp_path / "truth.tum", np.arange(12.0), t3, R3)
-    t, R = truth_for_graph(tmp_path / "truth.tum", graph)
+    truth = truth_for_graph(tmp_path / "truth.tum", graph)
+    t, R = truth.t, truth.R
     assert np.array_equal(t, t_true) and t.shape == (12, 2)
     yaw = np.arctan2(R3[:, 1, 0], R3[:, 0, 0])
     assert np.abs(so2.log(R) - yaw).max() < 1e-14 and np.abs(so2.log(R) - so2.log(R_true)).max() < 1e-14
@@ -131,5 +133,5 @@ def test_a_truth_file_with_another_count_is_one_line(tmp_path: Path, g2o_file: C
     write_tum(tmp_path / "short.tum", np.arange(7), t_true[:7], R_true[:7])
     with pytest.raises(InputError) as info:
         truth_for_graph(tmp_path / "short.tum", graph)
-    assert str(info.value) == (f"{tmp_path / 'short.tum'}: 7 poses but the graph has 8: pose k of the file is pose "
-                               "k of the graph (its vertices in id order)")
+    assert str(info.value) == (f"{tmp_path / 'short.tum'}: 7 poses for 8: a truth file's poses are matched by id "
+                               "(stamps that are the pose ids) or else by order (as many poses, in id order)")

@@ -8,7 +8,10 @@ within the budget), 4 inconsistent measurements / diverging.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from swarmpose.problem.graph import PoseGraph
 
 EXIT_CONVERGED, EXIT_ERROR, EXIT_USAGE, EXIT_TIMEOUT, EXIT_INCONSISTENT = 0, 1, 2, 3, 4
 EXIT_BY_VERDICT = {"converged": EXIT_CONVERGED, "inconsistent": EXIT_INCONSISTENT, "timeout": EXIT_TIMEOUT}
@@ -18,7 +21,8 @@ EXIT_CODES_EPILOG = ("exit codes: 0 converged, 1 error, 2 usage error, 3 timeout
 
 @dataclass(frozen=True)
 class TeamResult:
-    """What observing (or spawning) a team gave: the verdict's exit code and the observer's report."""
+    """What running a team gave: the verdict's exit code, the report, and the graph it was judged on."""
 
     exit_code: int
     report: dict[str, Any]
+    graph: PoseGraph | None = None  # the measurement graph the report's poses lie on (vertex ids = pose ids)

@@ -13,16 +13,18 @@ from swarmpose.files import write_atomically
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import output_file, positive, positive_int
 from swarmpose.runtime.security import add_security_options, security_from_args
+from swarmpose.tools.exports import TeamFiles, add_team_file_options, add_truth_option, finish_run, recording
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
 from swarmpose.tools.observe.watch import observe, status_line, summary_line
 from swarmpose.tools.progress import Progress
-from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG, TeamResult
 
 
 def add_observe_options(p: argparse.ArgumentParser) -> None:
     """Flags shared by ``observe``, ``spawn`` and ``demo``: the judgement and the outputs."""
     p.add_argument("--tol", type=positive, default=1e-6, help="converged when relative distance < TOL (all alive)")
     p.add_argument("--timeout", type=positive, default=60.0, metavar="S", help="give up after S seconds (exit 3)")
+    add_truth_option(p)
     add_output_options(p)
 
 
@@ -33,6 +35,7 @@ def add_output_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", default=None, metavar="PATH", type=output_file,
                    help="write the final report as JSON to PATH (- for standard output)")
     p.add_argument("--quiet", action="store_true", help="no progress on standard error")
+    add_team_file_options(p)
 
 
 def write_report(path: str | None, report: dict[str, Any]) -> None:
@@ -53,7 +56,7 @@ def live_view(args: argparse.Namespace) -> tuple[bool, Progress]:
     return dashboard, Progress(quiet=args.quiet or dashboard)
 
 
-def progress_tick(progress: Progress) -> list[Any]:
+def progress_tick(progress: Progress) -> list[Callable[[Observer], None]]:
     """The observer callback that shows :func:`status_line` (none when silent)."""
     if progress.quiet:
         return []
@@ -73,6 +76,17 @@ def text_printer(args: argparse.Namespace) -> Callable[..., None]:
 def print_summary(report: dict[str, Any], args: argparse.Namespace) -> None:
     """The one-line summary: on standard output, unless the JSON report goes there."""
     text_printer(args)(summary_line(report))
+
+
+def finish(result: TeamResult, args: argparse.Namespace, simulated: bool = False) -> TeamResult:
+    """After a run: ``ape`` to ``--truth``, the team's files (``--out``, ``--tum``, a simulation's
+    ``--bag``), the ``--json`` report; the result with the report as written."""
+    result, written = finish_run(result, TeamFiles.from_namespace(args), getattr(args, "truth", None), simulated)
+    write_report(args.json, result.report)
+    say = text_printer(args)
+    for path in written:
+        say(f"wrote {path}")
+    return result
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -98,9 +112,10 @@ def run(args: argparse.Namespace) -> int:
                              timeout_s=args.timeout, expected_agents=args.expect, scenario_path=args.scenario)
     dashboard, progress = live_view(args)
     try:
-        result = observe(options, dashboard=dashboard, on_tick=progress_tick(progress))
+        with recording(TeamFiles.from_namespace(args)) as record:
+            result = observe(options, dashboard=dashboard, on_tick=progress_tick(progress) + record)
     finally:
         progress.close()
-    write_report(args.json, result.report)
+    result = finish(result, args)
     print_summary(result.report, args)
     return result.exit_code

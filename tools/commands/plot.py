@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING
 
 from swarmpose.errors import InputError, SwarmposeError
 from swarmpose.runtime.arguments import output_file_ending
-from swarmpose.tools.plots.inputs import Picture, g2o_picture, graph_edges, read_json, read_truth, report_picture
+from swarmpose.tools.evaluation.truth import truth_for_poses
+from swarmpose.tools.plots.inputs import Picture, Poses, g2o_picture, graph_edges, read_json, report_picture
 from swarmpose.tools.plots.team import PLANES, save_png, team_figure
 
 if TYPE_CHECKING:
@@ -24,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "distributed): its figure. See docs/results.md.")
     p.add_argument("file", metavar="REPORT.json|SOLUTION.g2o|BENCH.json", help="what to draw")
     p.add_argument("--truth", metavar="FILE", help="ground truth to draw the estimate against: a scenario JSON with "
-                   "truth (its edges are drawn too), a TUM file (first field the pose id) or a KITTI file")
+                   "truth (its edges are drawn too) or a TUM / KITTI trajectory (matched by pose id when its stamps "
+                   "are the ids, else by order)")
     p.add_argument("--graph", metavar="FILE.g2o|SCENARIO.json", help="the measured pairs to draw as edges")
     p.add_argument("--plane", choices=tuple(PLANES), default="xy", help="the plane a 3-D team is seen in "
                    "(default xy: from above)")
@@ -61,9 +63,11 @@ def figure(args: argparse.Namespace) -> Figure:
         return drawn
     truth = None
     if args.truth:
-        truth, edges = read_truth(args.truth)
-        if edges is not None and drawn.edges is None:
-            drawn = dataclasses.replace(drawn, edges=edges)
+        poses = drawn.poses
+        found = truth_for_poses(args.truth, poses.ids, poses.dimension)
+        truth = Poses(ids=poses.ids, t=found.t, R=found.R)
+        if found.edges is not None and drawn.edges is None:
+            drawn = dataclasses.replace(drawn, edges=found.edges)
     if args.graph:
         drawn = dataclasses.replace(drawn, edges=graph_edges(args.graph))
     return team_figure(drawn, truth, args.plane)

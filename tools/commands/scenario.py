@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import argparse
 
-from swarmpose.errors import SwarmposeError
+import numpy as np
+
+from swarmpose.errors import InputError, SwarmposeError
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.scenario import load_scenario, save_scenario
-from swarmpose.runtime.arguments import non_negative, output_dir, output_file, positive, positive_int
+from swarmpose.runtime.arguments import (
+    non_negative,
+    output_dir,
+    output_file,
+    output_file_ending,
+    positive,
+    positive_int,
+)
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
+from swarmpose.tools.formats.trajectory import write_tum
 from swarmpose.tools.scenarios import generators
 from swarmpose.tools.scenarios.perturb import perturb
 from swarmpose.tools.scenarios.split import split_scenario
@@ -55,8 +65,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     conv.add_argument("file", help="g2o file")
     conv.add_argument("--agents", type=positive_int, default=None, metavar="K",
                       help="split the poses into K contiguous blocks, one robot-trajectory agent each")
+    conv.add_argument("--truth", default=None, metavar="FILE",
+                      help="ground truth of the poses: a TUM or KITTI trajectory (by pose id when its stamps are the "
+                           "vertex ids, else line k is the k-th vertex)")
     conv.add_argument("--out", required=True, type=output_file, help="scenario file to write")
     conv.set_defaults(func=_from_g2o)
+
+    truth = scen.add_parser("truth", help="write a scenario's ground truth as a TUM trajectory and/or a g2o graph")
+    truth.add_argument("scenario", help="scenario .json file with truth")
+    truth.add_argument("--tum", default=None, metavar="TRUTH.txt", type=output_file,
+                       help="the truth as a TUM trajectory, stamped with the pose ids (what --tum of a run writes, so "
+                            "evo_ape associates the two)")
+    truth.add_argument("--out", default=None, metavar="TRUTH.g2o", type=output_file_ending(".g2o"),
+                       help="the measurements with the truth as VERTEX lines")
+    truth.set_defaults(func=_truth)
 
     split = scen.add_parser("split", help="write one per-agent file (what that agent knows) per agent")
     split.add_argument("scenario", help="scenario .json file")
@@ -99,11 +121,27 @@ def _make(args: argparse.Namespace) -> int:
 def _from_g2o(args: argparse.Namespace) -> int:
     if args.agents is not None and args.agents < 1:
         raise SwarmposeError("--agents must be at least 1")
-    scenario = generators.from_g2o(args.file, args.agents)
+    scenario = generators.from_g2o(args.file, args.agents, truth=args.truth)
     save_scenario(scenario, args.out)
     agents = scenario.n if scenario.owner is None else args.agents
+    truth = f", truth from {args.truth}" if args.truth else ""
     print(f"wrote {args.out}: {scenario.name}, {scenario.n} poses, {agents} agents, "
-          f"{scenario.measurements.m} measurements")
+          f"{scenario.measurements.m} measurements{truth}")
+    return 0
+
+
+def _truth(args: argparse.Namespace) -> int:
+    scenario = load_scenario(args.scenario)
+    if scenario.truth_t is None or scenario.truth_R is None:
+        raise InputError(args.scenario, None, "truth: the scenario has none")
+    if not (args.tum or args.out):
+        raise SwarmposeError("give --tum TRUTH.txt and/or --out TRUTH.g2o")
+    if args.tum:
+        write_tum(args.tum, np.arange(scenario.n), scenario.truth_t, scenario.truth_R)
+        print(f"wrote {args.tum}: the truth of {scenario.n} poses (TUM, stamped with the pose ids)")
+    if args.out:
+        write_g2o(args.out, scenario.measurements, scenario.truth_t, scenario.truth_R)
+        print(f"wrote {args.out}: {scenario.measurements.m} measurements, the truth as VERTEX lines")
     return 0
 
 

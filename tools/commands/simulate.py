@@ -12,7 +12,8 @@ from typing import Any
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.runtime.arguments import output_file
 from swarmpose.runtime.flags import add_flags, from_namespace
-from swarmpose.tools.commands.observe import write_report
+from swarmpose.tools.commands.observe import finish
+from swarmpose.tools.exports import add_team_file_options
 from swarmpose.tools.progress import Progress
 from swarmpose.tools.simulation import SimulateOptions, simulate
 from swarmpose.tools.simulation.events import AsyncOptions
@@ -27,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, metavar="PATH", type=output_file,
                    help="write the full report as JSON to PATH (- for standard output)")
     p.add_argument("--quiet", action="store_true", help="no progress on standard error")
+    add_team_file_options(p)
     add_flags(p, AsyncOptions)
     p.set_defaults(func=_run)
 
@@ -39,8 +41,8 @@ def _run(args: argparse.Namespace) -> int:
         result = simulate(scenario, options, source=args.scenario, progress=progress.update)
     finally:
         progress.close()
+    result = finish(result, args, simulated=True)
     doc = result.report
-    write_report(args.json, doc)
     if args.json == "-":
         return result.exit_code
     if options.estimator == "gauss-newton":

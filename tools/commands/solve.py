@@ -24,6 +24,7 @@ from swarmpose.pgo.structure import structural_parameter
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.runtime.arguments import non_negative, output_file, positive_int
 from swarmpose.tools.commands.observe import text_printer, write_report
+from swarmpose.tools.evaluation.truth import Truth, absolute_pose_error, truth_for_graph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.trajectory import write_tum
 from swarmpose.tools.progress import Progress
@@ -47,7 +48,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", metavar="SOL.g2o", type=output_file,
                    help="write the solution: VERTEX lines and the original edges")
     p.add_argument("--tum", metavar="TRAJ.txt", type=output_file,
-                   help="write the solution as a TUM trajectory (index tx ty tz qx qy qz qw)")
+                   help="write the solution as a TUM trajectory (stamp tx ty tz qx qy qz qw; stamps: the vertex ids, "
+                        "or those of a --truth TUM file matched by order)")
+    p.add_argument("--truth", metavar="FILE", default=None,
+                   help="ground truth (TUM or KITTI trajectory): the report gains 'ape', the absolute pose error "
+                        "after a rigid alignment, as evo_ape --align")
     p.add_argument("--json", metavar="PATH", type=output_file,
                    help="write the report as JSON to PATH (- for standard output)")
     p.add_argument("--quiet", action="store_true", help="no progress on standard error")
@@ -103,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     graph = read_g2o(args.file)
     read_s = time.perf_counter() - start
+    truth = truth_for_graph(args.truth, graph) if args.truth else None
     progress.update(f"solving {args.file} (n = {graph.n}, m = {graph.m}): {args.method} from {args.init}", force=True)
     try:
         solution = solve(
@@ -125,20 +131,36 @@ def run(args: argparse.Namespace) -> int:
     times = out["time_s"]
     say("  time: " + ", ".join(f"{k} {v:.3f} s" for k, v in times.items()))
     if args.structure:
-        mark = time.perf_counter()
-        structure = structural_parameter(graph, None if args.structure == "equal" else graph.kappa)
-        seconds = time.perf_counter() - mark
-        vertex = int(structure.vertex if graph.ids is None else graph.ids[structure.vertex])
-        out["structure"] = {"abar": structure.abar, "vertex": vertex, "weights": structure.weights, "time_s": seconds}
-        label = "equal weights, (47)" if structure.weights == "equal" else "κ weights, (46)"
-        say(f"  structure: ā = {structure.abar:.6g} ({label}; at vertex {vertex}; {seconds:.3f} s)")
+        out["structure"] = _structure(graph, args.structure, say)
+    if truth is not None:
+        out["ape"] = {"truth": args.truth, **absolute_pose_error((truth.t, truth.R), (solution.t, solution.R))}
+        ape = out["ape"]
+        say(f"  error to {args.truth} (aligned, as evo_ape --align): translation RMS "
+            f"{ape['translation_m']['rms']:.4g} m, rotation RMS {ape['rotation_deg']['rms']:.4g}°")
+    _write_files(args, graph, solution, truth, say)
+    if args.json:
+        _write(args.json, write_report, out)
+    return 0
+
+
+def _structure(graph: PoseGraph, weights: str, say: Callable[..., None]) -> dict[str, Any]:
+    """The structural parameter ā (46)/(47) of ``graph``, printed and as the report's ``structure``."""
+    mark = time.perf_counter()
+    structure = structural_parameter(graph, None if weights == "equal" else graph.kappa)
+    seconds = time.perf_counter() - mark
+    vertex = int(structure.vertex if graph.ids is None else graph.ids[structure.vertex])
+    label = "equal weights, (47)" if structure.weights == "equal" else "κ weights, (46)"
+    say(f"  structure: ā = {structure.abar:.6g} ({label}; at vertex {vertex}; {seconds:.3f} s)")
+    return {"abar": structure.abar, "vertex": vertex, "weights": structure.weights, "time_s": seconds}
+
+
+def _write_files(args: argparse.Namespace, graph: PoseGraph, solution: Solution, truth: Truth | None,
+                 say: Callable[..., None]) -> None:
+    """``--out`` and ``--tum`` (stamped with the vertex ids, or the truth file's stamps)."""
     if args.out:
         _write(args.out, write_g2o, graph, solution.t, solution.R)
         say(f"  wrote {args.out}")
     if args.tum:
-        ids = np.arange(graph.n) if graph.ids is None else graph.ids  # TUM stamps: the vertex ids
-        _write(args.tum, write_tum, ids, solution.t, solution.R)
+        ids = np.arange(graph.n) if graph.ids is None else graph.ids
+        _write(args.tum, write_tum, ids if truth is None else truth.stamps, solution.t, solution.R)
         say(f"  wrote {args.tum}")
-    if args.json:
-        _write(args.json, write_report, out)
-    return 0

@@ -9,14 +9,16 @@ from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.commands.observe import (
     add_observe_options,
     add_output_options,
+    finish,
     live_view,
     print_summary,
     progress_tick,
     write_report,
 )
+from swarmpose.tools.exports import TeamFiles, recording
 from swarmpose.tools.launch.demo import consensus_equilibrium_error, demo, truth_lines
 from swarmpose.tools.launch.spawn import SpawnOptions, TeamAborted, spawn
-from swarmpose.tools.verdicts import EXIT_CODES_EPILOG, TeamResult
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -49,24 +51,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.set_defaults(func=run_demo, dashboard=None)
 
 
-def _finish(result: TeamResult, args: argparse.Namespace) -> None:
-    write_report(args.json, result.report)
-    print_summary(result.report, args)
-
-
 def run_spawn(args: argparse.Namespace) -> int:
     options = SpawnOptions(namespace=args.namespace, connect=args.connect, logs=args.logs, faults=args.faults,
                            seed=args.seed, agent=AgentSettings.from_namespace(args), tol=args.tol,
                            timeout_s=args.timeout)
     dashboard, progress = live_view(args)
     try:
-        result = spawn(args.scenario, options, dashboard=dashboard, on_tick=progress_tick(progress))
+        with recording(TeamFiles.from_namespace(args)) as record:
+            result = spawn(args.scenario, options, dashboard=dashboard, on_tick=progress_tick(progress) + record)
     except TeamAborted as exc:
         write_report(args.json, exc.result.report)
         raise
     finally:
         progress.close()
-    _finish(result, args)
+    result = finish(result, args)
+    print_summary(result.report, args)
     return result.exit_code
 
 
@@ -74,14 +73,16 @@ def run_demo(args: argparse.Namespace) -> int:
     args.dashboard = not args.no_dashboard
     dashboard, progress = live_view(args)
     try:
-        result = demo(args.agents, args.seed, args.timeout, dashboard=dashboard, on_tick=progress_tick(progress),
-                      estimator=args.estimator)
+        with recording(TeamFiles.from_namespace(args)) as record:
+            result = demo(args.agents, args.seed, args.timeout, dashboard=dashboard,
+                          on_tick=progress_tick(progress) + record, estimator=args.estimator)
     except TeamAborted as exc:
         write_report(args.json, exc.result.report)
         raise
     finally:
         progress.close()
-    _finish(result, args)
+    result = finish(result, args)
+    print_summary(result.report, args)
     consensus = consensus_equilibrium_error(args.agents, args.seed) if args.estimator == "gauss-newton" else None
     for line in truth_lines(result.report, consensus):
         print(line)

@@ -3,12 +3,13 @@
 Two alignments: :func:`pose_error_to_truth` (the reports of the simulators and the observer) moves
 the estimate by the chordal mean of the rotations; :func:`absolute_pose_error` is evo's APE,
 ``evo_ape --align``: positions aligned by Umeyama's method without scale (:func:`align_positions`).
-A ground-truth trajectory file goes with a pose graph by order (:func:`truth_for_graph`).
+A ground-truth file goes with an estimate's poses by id, or else by order (:func:`truth_for_poses`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -18,6 +19,7 @@ from swarmpose.consensus.consistency import fuse_graph
 from swarmpose.errors import InputError, SwarmposeError
 from swarmpose.geometry import rotation, so2
 from swarmpose.problem.graph import PoseGraph
+from swarmpose.problem.scenario import load_scenario
 from swarmpose.tools.formats.trajectory import Trajectory, read_trajectory
 
 if TYPE_CHECKING:
@@ -142,21 +144,65 @@ def absolute_pose_error(truth: Poses, estimate: Poses) -> dict[str, Any]:
             "alignment": "rigid: Umeyama without scale on the positions (evo_ape --align)"}
 
 
-def truth_for_graph(path: str | Path, graph: PoseGraph) -> tuple[np.ndarray, np.ndarray]:
-    """The ground truth of ``graph``'s poses from a TUM or KITTI file: pose ``k`` of the file is
-    pose ``k`` of the graph (its vertices in id order), so the counts must agree.
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of an estimate's poses, row k for the estimate's k-th pose (ids in order):
+    ``t (n, d)``, ``R (n, d, d)``, the file's ``stamps`` of those poses (TUM; else the pose ids),
+    and a scenario's ``edges`` (pose-id pairs; None from a trajectory file)."""
 
-    Returns ``(t, R)`` in pose order: ``(n, 3)``, ``(n, 3, 3)`` for a 3-D graph; for a 2-D graph
-    only x, y and the yaw ``ψ = atan2(R₂₁, R₁₁)`` of the file's rotation (z, roll and pitch are
-    not compared), ``(n, 2)``, ``(n, 2, 2)``.
-    """
+    t: np.ndarray
+    R: np.ndarray
+    stamps: np.ndarray
+    edges: np.ndarray | None = None
+
+
+def _planar(t: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x, y and the yaw ``ψ = atan2(R₂₁, R₁₁)`` of 3-D poses (z, roll and pitch are not compared)."""
+    return t[:, :2].copy(), so2.exp(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+
+
+def _rows_for(path: str, stamps: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """Which row of a trajectory file is the truth of each pose ``ids[k]``: by id when every stamp
+    is an integer and every id is among them (swarmpose's TUM files stamp poses with their ids, and
+    KITTI's are 0…n−1), else by order when the counts agree."""
+    integral = bool(np.all(stamps == np.round(stamps)))
+    if integral and len(np.unique(stamps)) == len(stamps):
+        order = np.argsort(stamps, kind="stable")
+        at = np.clip(np.searchsorted(stamps[order], ids), 0, len(stamps) - 1)
+        if np.array_equal(stamps[order][at], ids):
+            return order[at]
+    if len(stamps) == len(ids):
+        return np.arange(len(ids))
+    raise InputError(path, None, f"{len(stamps)} poses for {len(ids)}: a truth file's poses are matched by id "
+                                 "(stamps that are the pose ids) or else by order (as many poses, in id order)")
+
+
+def truth_for_poses(path: str | Path, ids: np.ndarray, dimension: int) -> Truth:
+    """The truth of poses ``ids`` (sorted) of a ``dimension``-D estimate, from a scenario JSON (its
+    truth, by pose id) or a TUM / KITTI trajectory (matched by :func:`_rows_for`; a 2-D estimate is
+    compared in x, y and yaw)."""
+    path, ids = str(path), np.asarray(ids, dtype=np.int64)
+    if Path(path).suffix.lower() == ".json":
+        scenario = load_scenario(path)
+        if scenario.truth_t is None or scenario.truth_R is None:
+            raise InputError(path, None, "truth: the scenario has none")
+        if scenario.dimension != dimension or ids.max(initial=-1) >= scenario.n or ids.min(initial=0) < 0:
+            raise InputError(path, None, f"truth: a {scenario.dimension}-D scenario of {scenario.n} poses, not the "
+                                         f"truth of these {dimension}-D poses (ids {ids.min()}…{ids.max()})")
+        edges = np.asarray(scenario.edges, dtype=np.int64).reshape(-1, 2)
+        return Truth(scenario.truth_t[ids], scenario.truth_R[ids], ids.astype(np.float64), edges)
     trajectory = read_trajectory(path)
-    if trajectory.n != graph.n:
-        raise InputError(str(path), None, f"{trajectory.n} poses but the graph has {graph.n}: pose k of the file "
-                                          "is pose k of the graph (its vertices in id order)")
-    if graph.dimension == 3:
-        return trajectory.t, trajectory.R
-    return trajectory.t[:, :2].copy(), so2.exp(np.arctan2(trajectory.R[:, 1, 0], trajectory.R[:, 0, 0]))
+    rows = _rows_for(path, trajectory.stamps, ids)
+    t, R = trajectory.t[rows], trajectory.R[rows]
+    if dimension == 2:
+        t, R = _planar(t, R)
+    return Truth(t, R, trajectory.stamps[rows])
+
+
+def truth_for_graph(path: str | Path, graph: PoseGraph) -> Truth:
+    """:func:`truth_for_poses` of ``graph``'s vertices (ids, or 0…n−1)."""
+    ids = np.arange(graph.n) if graph.ids is None else np.asarray(graph.ids)
+    return truth_for_poses(path, ids, graph.dimension)
 
 
 def unless_diverged(errors: Callable[[], dict[str, Any] | None]) -> dict[str, Any] | None:

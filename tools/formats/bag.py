@@ -28,10 +28,9 @@ import numpy as np
 from mcap_ros2.writer import Writer
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.geometry import so3
+from swarmpose.tools.formats.poses import quaternions
 
 if TYPE_CHECKING:
-    from swarmpose.families import Judge
     from swarmpose.tools.observe.observer import Observer
 
 POSES_TOPIC, TF_TOPIC, DISTANCE_TOPIC = "/swarmpose/poses", "/tf", "/swarmpose/distance"
@@ -69,21 +68,15 @@ TOPIC_TYPES = {POSES_TOPIC: "geometry_msgs/msg/PoseArray", TF_TOPIC: "tf2_msgs/m
                DISTANCE_TOPIC: "std_msgs/msg/Float64"}
 
 
-def quaternions(R: np.ndarray) -> np.ndarray:
-    """``(n, 4)`` quaternions ``(x, y, z, w)`` of ``(n, d, d)`` rotations; 2-D ones as rotations about z."""
-    R = np.asarray(R, dtype=np.float64)
-    if R.shape[-1] == 2:
-        R3 = np.zeros(R.shape[:-2] + (3, 3))
-        R3[..., :2, :2] = R
-        R3[..., 2, 2] = 1.0
-        R = R3
-    return so3.to_quaternion(R)
-
-
 def positions(t: np.ndarray) -> np.ndarray:
     """``(n, 3)`` positions of ``(n, d)`` translations (2-D ones at z = 0)."""
     t = np.asarray(t, dtype=np.float64)
     return t if t.shape[-1] == 3 else np.column_stack([t, np.zeros(len(t))])
+
+
+def _check_stamp(stamp_ns: int) -> None:
+    if not 0 <= stamp_ns < MAX_STAMP_NS:
+        raise SwarmposeError(f"stamp {stamp_ns} ns is outside a ROS 2 time (0 to 2^31 s after the epoch)")
 
 
 def _xyz(v: np.ndarray) -> dict[str, float]:
@@ -120,8 +113,7 @@ class TeamBag:
         xyz, q = positions(t), quaternions(R)
         if not (len(ids) == len(xyz) == len(q)):
             raise SwarmposeError(f"{len(ids)} pose ids for {len(xyz)} translations and {len(q)} rotations")
-        if not 0 <= stamp_ns < MAX_STAMP_NS:
-            raise SwarmposeError(f"stamp {stamp_ns} ns is outside a ROS 2 time (0 to 2^31 s after the epoch)")
+        _check_stamp(stamp_ns)
         stamp = {"sec": int(stamp_ns // 1_000_000_000), "nanosec": int(stamp_ns % 1_000_000_000)}
         header = {"stamp": stamp, "frame_id": FRAME}
         poses = [{"position": _xyz(p), "orientation": _xyzw(r)} for p, r in zip(xyz, q, strict=True)]
@@ -131,7 +123,12 @@ class TeamBag:
                       for a, p, r in zip(ids, xyz, q, strict=True)]
         self._log(TF_TOPIC, {"transforms": transforms}, stamp_ns)
         if distance is not None:
-            self._log(DISTANCE_TOPIC, {"data": float(distance)}, stamp_ns)
+            self.write_distance(stamp_ns, distance)
+
+    def write_distance(self, stamp_ns: int, distance: float) -> None:
+        """A ``/swarmpose/distance`` message alone (a simulation's curve between its pose sets)."""
+        _check_stamp(stamp_ns)
+        self._log(DISTANCE_TOPIC, {"data": float(distance)}, stamp_ns)
 
     def _log(self, topic: str, message: dict[str, Any], stamp_ns: int) -> None:
         self._writer.write_message(topic, self._schemas[TOPIC_TYPES[topic]], message, log_time=int(stamp_ns),
@@ -150,14 +147,6 @@ class TeamBag:
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
-
-
-def pose_ids(judge: Judge) -> np.ndarray:
-    """The ids of ``judge.poses(...)``'s rows: the agents' ids for a consensus team (pose k is
-    agent ``judge.agents[k]``), ``0..n-1`` for a gauss-newton team (its poses are numbered so)."""
-    if judge.kind == "consensus":
-        return np.asarray(judge.agents, dtype=np.int64)
-    return np.arange(judge.graph.n, dtype=np.int64)
 
 
 class BagRecorder:
@@ -191,7 +180,7 @@ class BagRecorder:
         if judge is None or not set(judge.agents) <= observer.estimates.keys() or at_s - self._last_s < self.period_s:
             return
         t, R = judge.poses(observer.estimates)
-        self.bag.write(self.epoch_ns + int(round(at_s * 1e9)), pose_ids(judge), t, R, observer.distance)
+        self.bag.write(self.epoch_ns + int(round(at_s * 1e9)), judge.pose_ids, t, R, observer.distance)
         self._last_s = at_s
         self.written += 1
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -58,7 +59,9 @@ def observe(options: ObserveOptions, dashboard: bool = False, abort: Callable[[]
             feed.close()
     if reason:
         report["aborted"] = reason
-    return TeamResult(EXIT_BY_VERDICT.get(verdict or "", 1), report)
+    judge = observer.judge
+    graph = None if judge is None else dataclasses.replace(judge.graph, ids=judge.pose_ids)
+    return TeamResult(EXIT_BY_VERDICT.get(verdict or "", 1), report, graph)
 
 
 def _measure(report: dict[str, Any]) -> str:

@@ -18,6 +18,7 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import pose, rotation, so2, so3
 from swarmpose.problem.graph import PoseGraph, components
 from swarmpose.problem.scenario import Scenario
+from swarmpose.tools.evaluation.truth import truth_for_graph
 from swarmpose.tools.formats.g2o import read_g2o
 
 # Consensus paper §VI: translation covariance 0.1·I m², rotation covariance 10·I deg².
@@ -162,8 +163,9 @@ def random_geometric(
                      {"generator": "random-geometric", "radius_m": radius, "box_m": box, "spread_deg": spread_deg})
 
 
-def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0) -> Scenario:
-    """A scenario from a g2o file's measurements and VERTEX guess (no ground truth).
+def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0, truth: str | Path | None = None) -> Scenario:
+    """A scenario from a g2o file's measurements and VERTEX guess, with the ground truth of the
+    ``truth`` file (TUM or KITTI trajectory: :func:`~swarmpose.tools.evaluation.truth.truth_for_graph`).
 
     One agent per vertex by default; with ``agents = K`` the vertices are split into K
     contiguous blocks (robot trajectories) recorded in ``owner``.  Where the file measures
@@ -194,6 +196,7 @@ def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0) -> Scen
         init_t = np.zeros((g.n, g.dimension))
         init_x = np.zeros((g.n, rotation.rotation_dim(g.dimension)))
     owner = None if agents is None else (np.arange(g.n) * agents // g.n).astype(np.int64)
+    known = None if truth is None else truth_for_graph(truth, g)
     return Scenario(
         name=Path(path).stem + (f"-{agents}agents" if agents else ""),
         seed=seed,
@@ -204,5 +207,8 @@ def from_g2o(path: str | Path, agents: int | None = None, seed: int = 0) -> Scen
         initial_x=init_x.reshape(g.n, -1),
         owner=owner,
         derived=derived if derived.any() else None,
-        parameters={"generator": "from-g2o", "source": Path(path).name, "agents": agents},
+        truth_t=None if known is None else known.t,
+        truth_R=None if known is None else known.R,
+        parameters={"generator": "from-g2o", "source": Path(path).name, "agents": agents,
+                    **({} if truth is None else {"truth": Path(truth).name})},
     )

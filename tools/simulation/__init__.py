@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
 from swarmpose.consensus.problem import build_problem
 from swarmpose.gauss_newton.options import INITS, METHODS
+from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.arguments import positive, positive_int
 from swarmpose.runtime.flags import flag
@@ -77,7 +78,7 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
         code = EXIT_INCONSISTENT
     else:
         code = EXIT_TIMEOUT
-    return TeamResult(code, report)
+    return TeamResult(code, report, scenario.measurements)
 
 
 def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progress: ProgressFn | None) -> TeamResult:
@@ -88,4 +89,4 @@ def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progres
     else:
         report = gauss_newton_report(scenario, schedule=options.gn_schedule, init=options.gn_init,
                                      max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress)
-    return TeamResult(EXIT_CONVERGED if report["converged"] else EXIT_TIMEOUT, report)
+    return TeamResult(EXIT_CONVERGED if report["converged"] else EXIT_TIMEOUT, report, measurement_graph(scenario))
