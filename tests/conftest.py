@@ -1,7 +1,10 @@
 """Shared fixtures of the swarmpose test suite.
 
-* ``datasets_dir``: ``../shared/datasets`` next to the repository; tests that need it are
-  skipped, with the path in the reason, when it is absent (e.g. on a bare clone).
+* ``dataset``: ``dataset(name) -> Path`` of a benchmark g2o file: the small ones shipped in
+  ``tests/data`` (README there: origin, checksums), the large ones from ``../shared/datasets``
+  next to the repository — a test that needs one of those is skipped, with the path in the
+  reason, when it is absent (e.g. on a bare clone);
+* ``datasets_dir``: ``../shared/datasets`` itself (skip when absent).
 * ``scenario_file``: a factory writing a generated scenario into ``tmp_path``.
 * ``g2o_file``: a factory writing g2o text into ``tmp_path``.
 * ``run_cli``: runs ``swarmpose …`` in-process and returns ``(code, stdout, stderr)``.
@@ -19,6 +22,22 @@ from typing import Any
 import pytest
 
 DATASETS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "datasets"
+SHIPPED_DIR = Path(__file__).resolve().parent / "data"
+
+
+def dataset_path(name: str) -> Path:
+    """A benchmark file shipped in ``tests/data``, else in ``../shared/datasets``, else skip saying where."""
+    for folder in (SHIPPED_DIR, DATASETS_DIR):
+        if (folder / name).is_file():
+            return folder / name
+    pytest.skip(f"{name} is not shipped in {SHIPPED_DIR} and {DATASETS_DIR} is absent (it sits next to the "
+                "repository)")
+
+
+@pytest.fixture(scope="session")
+def dataset() -> Callable[[str], Path]:
+    """``dataset(name) -> Path`` (:func:`dataset_path`)."""
+    return dataset_path
 
 
 @pytest.fixture(scope="session")

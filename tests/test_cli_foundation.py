@@ -130,7 +130,7 @@ def test_info_subprocess_prints_json(scenario_file, run_process):
 
 
 @pytest.mark.datasets
-def test_info_on_every_dataset(datasets_dir, run_cli):
+def test_info_on_every_dataset(dataset, run_cli):
     # (d, n, m) from ../shared/datasets/README.md (test_g2o checks the table against the README)
     datasets = {
         "parking-garage.g2o": (3, 1661, 6275),
@@ -141,7 +141,7 @@ def test_info_on_every_dataset(datasets_dir, run_cli):
         "input_M3500_g2o.g2o": (2, 3500, 5453),
     }
     for name, (d, n, m) in datasets.items():
-        facts = info_json(run_cli, datasets_dir / name)
+        facts = info_json(run_cli, dataset(name))
         assert (facts["dimension"], facts["n"], facts["m"], facts["connected"]) == (d, n, m, True), name
         assert 0 < facts["lambda2"] < facts["lambda_max"]
         assert facts["degree"]["min"] >= 1

@@ -309,9 +309,9 @@ def test_readme_tables_match_the_values_used_here(datasets_dir):
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", list(DATASETS))
-def test_every_dataset_reads_with_its_n_and_m(datasets_dir, name):
+def test_every_dataset_reads_with_its_n_and_m(dataset, name):
     d, n, m = DATASETS[name]
-    g = read_g2o(datasets_dir / name)
+    g = read_g2o(dataset(name))
     assert (g.dimension, g.n, g.m) == (d, n, m)
     assert g.ids is None  # contiguous ids 0..n-1
     assert g.initial_t is not None and g.initial_R is not None
@@ -390,11 +390,11 @@ def printed_precision(value: float, printed: str) -> float:
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", list(VERTEX_COST))
-def test_sesync_cost_at_the_vertex_guess_matches_the_readme(datasets_dir, name):
-    f_loop = independent_vertex_cost(datasets_dir / name)
+def test_sesync_cost_at_the_vertex_guess_matches_the_readme(dataset, name):
+    f_loop = independent_vertex_cost(dataset(name))
     assert printed_precision(f_loop, VERTEX_COST[name]) == float(VERTEX_COST[name])
     # the reader's weights and rotations give the same cost
-    assert reader_vertex_cost(read_g2o(datasets_dir / name)) == pytest.approx(f_loop, rel=1e-10)
+    assert reader_vertex_cost(read_g2o(dataset(name))) == pytest.approx(f_loop, rel=1e-10)
 
 
 def test_printed_precision_helper():
@@ -405,8 +405,8 @@ def test_printed_precision_helper():
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", ["parking-garage.g2o", "intel.g2o"])
-def test_dataset_round_trip_is_exact(datasets_dir, tmp_path, name):
-    g = read_g2o(datasets_dir / name)
+def test_dataset_round_trip_is_exact(dataset, tmp_path, name):
+    g = read_g2o(dataset(name))
     out = tmp_path / name
     write_g2o(out, g)
     assert_same_graph(g, read_g2o(out))

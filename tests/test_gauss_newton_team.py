@@ -4,6 +4,7 @@ behave as docs/distributed.md says, and one-pose-per-agent teams get the central
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -89,8 +90,8 @@ def test_a_planar_team_reaches_the_centralized_cost() -> None:
 
 
 @pytest.mark.datasets
-def test_four_agents_on_the_first_300_poses_of_sphere2500(datasets_dir: Path) -> None:
-    g = read_g2o(datasets_dir / "sphere2500.g2o")
+def test_four_agents_on_the_first_300_poses_of_sphere2500(dataset: Callable[[str], Path]) -> None:
+    g = read_g2o(dataset("sphere2500.g2o"))
     assert g.initial_t is not None and g.initial_R is not None
     n = 300
     keep = (g.i < n) & (g.j < n)

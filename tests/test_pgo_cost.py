@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -94,8 +95,8 @@ def test_costs_match_per_edge_loops(d: int) -> None:
     ("name", "expected"),
     [("parking-garage.g2o", 16723.84), ("sphere2500.g2o", 2577260.05), ("torus3D.g2o", 3772248.04)],
 )
-def test_vertex_guess_costs_of_the_datasets(datasets_dir: Path, name: str, expected: float) -> None:
-    graph = read_g2o(datasets_dir / name)
+def test_vertex_guess_costs_of_the_datasets(dataset: Callable[[str], Path], name: str, expected: float) -> None:
+    graph = read_g2o(dataset(name))
     assert graph.initial_t is not None and graph.initial_R is not None  # the datasets have VERTEX lines
     f = sesync_cost(graph, graph.initial_t, graph.initial_R).total
     assert f == pytest.approx(expected, abs=0.01)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -59,8 +60,8 @@ def test_isotropic_noise_is_seeded_and_sets_ml_weights(tmp_path: Path) -> None:
 
 
 @pytest.mark.datasets
-def test_chain_reproduces_the_dataset_vertex_guess(datasets_dir: Path) -> None:
-    graph = read_g2o(datasets_dir / "parking-garage.g2o")
+def test_chain_reproduces_the_dataset_vertex_guess(dataset: Callable[[str], Path]) -> None:
+    graph = read_g2o(dataset("parking-garage.g2o"))
     assert graph.initial_t is not None and graph.initial_R is not None
     t, R = chain(graph)
     assert np.abs(t - graph.initial_t).max() < 1e-2

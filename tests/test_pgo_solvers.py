@@ -4,6 +4,7 @@ datasets against GTSAM and the README's best costs."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
 
@@ -158,10 +159,10 @@ def test_bad_graphs_and_options_are_errors() -> None:
 
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", ["parking-garage.g2o", "sphere2500.g2o"])
-def test_rs_ps_beats_gtsam(datasets_dir: Path, name: str) -> None:
+def test_rs_ps_beats_gtsam(dataset: Callable[[str], Path], name: str) -> None:
     """RS+PS ≤ GTSAM chordal + LM (precision 4κ / 2τ, i.e. ≈ f) and ≤ the README's best."""
     pytest.importorskip("gtsam")
-    graph = read_g2o(datasets_dir / name)
+    graph = read_g2o(dataset(name))
     solution = solve(graph)
     t, R, _ = gtsam_solve(graph, gtsam_problem(graph))
     _check_rotations(R)
@@ -172,8 +173,8 @@ def test_rs_ps_beats_gtsam(datasets_dir: Path, name: str) -> None:
 
 
 @pytest.mark.datasets
-def test_intel_2d(datasets_dir: Path) -> None:
-    graph = read_g2o(datasets_dir / "intel.g2o")
+def test_intel_2d(dataset: Callable[[str], Path]) -> None:
+    graph = read_g2o(dataset("intel.g2o"))
     solution = solve(graph)
     _check_rotations(solution.R)
     assert solution.cost.total <= 52.3482 * (1 + ACCURACY)

@@ -224,8 +224,8 @@ def test_from_g2o_errors(g2o_file):
 
 
 @pytest.mark.datasets
-def test_from_g2o_on_a_dataset_round_trips(datasets_dir, tmp_path):
-    s = from_g2o(datasets_dir / "intel.g2o", agents=4)
+def test_from_g2o_on_a_dataset_round_trips(dataset, tmp_path):
+    s = from_g2o(dataset("intel.g2o"), agents=4)
     assert (s.n, s.dimension, len(s.edges), s.measurements.m) == (1728, 2, 2512, 5024)
     assert s.derived is not None
     assert int(s.derived.sum()) == 2512

@@ -25,10 +25,10 @@ EYE21 = "1 0 0 0 0 0 1 0 0 0 0 1 0 0 0 1 0 0 1 0 1"
 @pytest.mark.datasets
 @pytest.mark.parametrize("name", DATASETS)
 def test_solution_file_reproduces_the_reported_cost(
-    datasets_dir: Path, run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, name: str
+    dataset: Callable[[str], Path], run_cli: Callable[..., tuple[int, str, str]], tmp_path: Path, name: str
 ) -> None:
     sol, tum, report = tmp_path / "sol.g2o", tmp_path / "traj.txt", tmp_path / "report.json"
-    code, out, err = run_cli("solve", datasets_dir / name, "--out", sol, "--tum", tum, "--json", report)
+    code, out, err = run_cli("solve", dataset(name), "--out", sol, "--tum", tum, "--json", report)
     assert code == 0, err
     data = json.loads(report.read_text())
     for key in ("method", "n", "m", "cost", "cost_rotation", "cost_translation", "iterations", "time_s", "converged"):
@@ -37,7 +37,7 @@ def test_solution_file_reproduces_the_reported_cost(
     assert set(data["time_s"]) == {"read", "init", "rs", "ps", "total"}
     assert data["method"] == "rs+ps" and data["converged"] is True
     solution = read_g2o(sol)
-    original = read_g2o(datasets_dir / name)
+    original = read_g2o(dataset(name))
     assert solution.initial_t is not None and solution.initial_R is not None  # the solution's VERTEX lines
     assert np.array_equal(solution.t, original.t) and solution.m == original.m
     assert loop_cost(solution, solution.initial_t, solution.initial_R) == pytest.approx(data["cost"], rel=1e-9)

@@ -5,6 +5,7 @@ hostile messages, and its messages round-trip through the wire format."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
 
@@ -99,13 +100,14 @@ def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
     assert np.array_equal(clean.t, lossy.t) and np.array_equal(clean.R, lossy.R)
 
 
-def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(datasets_dir: Path) -> None:
+def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(
+        dataset: Callable[[str], Path]) -> None:
     """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
     from swarmpose.tools.scenarios.generators import from_g2o
     from swarmpose.tools.simulation.gauss_newton import build_team
 
-    team = build_team(from_g2o(datasets_dir / "parking-garage.g2o", agents=4))
-    f_star = solve(read_g2o(datasets_dir / "parking-garage.g2o"), "rs+ps").sesync.total
+    team = build_team(from_g2o(dataset("parking-garage.g2o"), agents=4))
+    f_star = solve(read_g2o(dataset("parking-garage.g2o")), "rs+ps").sesync.total
     run = simulate_two_level(team)
     assert run.finished and abs(run.cost - f_star) <= GAP * f_star
 
