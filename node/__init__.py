@@ -34,6 +34,12 @@ _API = {
     "write_g2o": "swarmpose.tools.formats.g2o",
     "write_tum": "swarmpose.tools.formats.trajectory",
     "read_trajectory": "swarmpose.tools.formats.trajectory",
+    "TeamBag": "swarmpose.tools.formats.bag",
+    "BagRecorder": "swarmpose.tools.formats.bag",
+    "TeamFiles": "swarmpose.tools.exports",
+    "export_team": "swarmpose.tools.exports",
+    "absolute_pose_error": "swarmpose.tools.evaluation.truth",
+    "truth_for_poses": "swarmpose.tools.evaluation.truth",
     "Scenario": "swarmpose.problem.scenario",
     "load_scenario": "swarmpose.problem.scenario",
     "save_scenario": "swarmpose.problem.scenario",
@@ -73,6 +79,12 @@ __all__ = [
     "write_g2o",
     "write_tum",
     "read_trajectory",
+    "TeamBag",
+    "BagRecorder",
+    "TeamFiles",
+    "export_team",
+    "absolute_pose_error",
+    "truth_for_poses",
     "Scenario",
     "load_scenario",
     "save_scenario",
@@ -113,6 +125,9 @@ if TYPE_CHECKING:
     from swarmpose.problem.scenario import Scenario, load_scenario, save_scenario
     from swarmpose.runtime.agent import Agent, RuntimeOptions
     from swarmpose.runtime.settings import AgentSettings, FaultSettings, make_agent
+    from swarmpose.tools.evaluation.truth import absolute_pose_error, truth_for_poses
+    from swarmpose.tools.exports import TeamFiles, export_team
+    from swarmpose.tools.formats.bag import BagRecorder, TeamBag
     from swarmpose.tools.formats.g2o import read_g2o, write_g2o
     from swarmpose.tools.formats.trajectory import read_trajectory, write_tum
     from swarmpose.tools.launch.demo import demo

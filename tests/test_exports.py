@@ -18,7 +18,7 @@ import pytest
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import so3
 from swarmpose.problem.scenario import load_scenario, save_scenario
-from swarmpose.tools.exports import TeamFiles, finish_run
+from swarmpose.tools.exports import TeamFiles, export_team
 from swarmpose.tools.formats.bag import DISTANCE_TOPIC, POSES_TOPIC, TF_TOPIC
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.poses import read_pose_entries
@@ -115,7 +115,7 @@ def test_no_estimate_to_write_is_an_error_naming_the_files(tmp_path: Path) -> No
     graph = paper_ring(5, seed=1).measurements
     for result in (TeamResult(3, {"poses": []}), TeamResult(4, {"poses": []}, graph)):
         with pytest.raises(SwarmposeError, match=r"no complete team estimate .*team.g2o, .*team.txt not written"):
-            finish_run(result, files)
+            export_team(result, files)
     assert not list(tmp_path.iterdir())
 
 

@@ -180,7 +180,7 @@ def write_simulated_bag(path: str, report: dict[str, Any], estimate: TeamEstimat
             bag.write_distance(last_ns, last)
 
 
-def finish_run(result: TeamResult, files: TeamFiles, truth_path: str | None = None,
+def export_team(result: TeamResult, files: TeamFiles, truth_path: str | None = None,
                simulated: bool = False) -> tuple[TeamResult, list[str]]:
     """After a run: the report with ``ape`` (when ``truth_path``), the g2o/TUM files written (and a
     simulation's bag); returns the result and the paths written."""

@@ -16,7 +16,6 @@ import argparse
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.runtime.arguments import output_dir, positive_int
-from swarmpose.tools.deployment.certs import make_pki
 from swarmpose.tools.deployment.inventory import load_inventory
 from swarmpose.tools.deployment.plan import write_plan
 
@@ -68,6 +67,8 @@ def _plan(args: argparse.Namespace) -> int:
 
 def _certs(args: argparse.Namespace) -> int:
     routers = dict(parse_router(spec) for spec in (args.router or ["router"]))
+    from swarmpose.tools.deployment.certs import make_pki  # cryptography, only for this command
+
     pki = make_pki(args.out_dir, routers, args.client, args.days)
     print(f"CA: {pki.ca.cert} (key {pki.ca.key}: keep it off the robots)")
     for kind, issued in (("router", pki.routers), ("client", pki.clients)):

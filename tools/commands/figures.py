@@ -7,7 +7,6 @@ import argparse
 from pathlib import Path
 
 from swarmpose.runtime.arguments import output_dir
-from swarmpose.tools.plots.paper_figures import figures
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -19,6 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from swarmpose.tools.plots.paper_figures import figures  # matplotlib, only for this command
+
     for path in figures(Path(args.out_dir), args.seed):
         print(path)
     return 0

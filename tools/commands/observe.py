@@ -13,7 +13,7 @@ from swarmpose.files import write_atomically
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import output_file, positive, positive_int
 from swarmpose.runtime.security import add_security_options, security_from_args
-from swarmpose.tools.exports import TeamFiles, add_team_file_options, add_truth_option, finish_run, recording
+from swarmpose.tools.exports import TeamFiles, add_team_file_options, add_truth_option, export_team, recording
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
 from swarmpose.tools.observe.watch import observe, status_line, summary_line
 from swarmpose.tools.progress import Progress
@@ -81,7 +81,7 @@ def print_summary(report: dict[str, Any], args: argparse.Namespace) -> None:
 def finish(result: TeamResult, args: argparse.Namespace, simulated: bool = False) -> TeamResult:
     """After a run: ``ape`` to ``--truth``, the team's files (``--out``, ``--tum``, a simulation's
     ``--bag``), the ``--json`` report; the result with the report as written."""
-    result, written = finish_run(result, TeamFiles.from_namespace(args), getattr(args, "truth", None), simulated)
+    result, written = export_team(result, TeamFiles.from_namespace(args), getattr(args, "truth", None), simulated)
     write_report(args.json, result.report)
     say = text_printer(args)
     for path in written:

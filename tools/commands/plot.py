@@ -10,8 +10,7 @@ from typing import TYPE_CHECKING
 from swarmpose.errors import InputError, SwarmposeError
 from swarmpose.runtime.arguments import output_file_ending
 from swarmpose.tools.evaluation.truth import truth_for_poses
-from swarmpose.tools.plots.inputs import Picture, Poses, g2o_picture, graph_edges, read_json, report_picture
-from swarmpose.tools.plots.team import PLANES, save_png, team_figure
+from swarmpose.tools.plots.inputs import PLANES, Picture, Poses, g2o_picture, graph_edges, read_json, report_picture
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -57,6 +56,8 @@ def _picture(path: str) -> Picture | Figure:
 def figure(args: argparse.Namespace) -> Figure:
     """The figure ``args`` ask for."""
     drawn = _picture(args.file)
+    from swarmpose.tools.plots.team import team_figure  # matplotlib, only for this command
+
     if not isinstance(drawn, Picture):
         if args.truth or args.graph:
             raise SwarmposeError("--truth and --graph apply to run reports and g2o files, not to benchmark documents")
@@ -74,6 +75,8 @@ def figure(args: argparse.Namespace) -> Figure:
 
 
 def run(args: argparse.Namespace) -> int:
+    from swarmpose.tools.plots.team import save_png
+
     save_png(figure(args), args.out)
     print(f"wrote {args.out}")
     return 0

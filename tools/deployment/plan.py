@@ -30,15 +30,17 @@ import secrets
 import shlex
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.files import write_atomically
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.security import Roles, team_policy
-from swarmpose.tools.deployment.certs import Pki, make_pki
 from swarmpose.tools.deployment.inventory import Host, Inventory
 from swarmpose.tools.scenarios.split import split_scenario
+
+if TYPE_CHECKING:
+    from swarmpose.tools.deployment.certs import Pki
 
 PLAN_FORMAT = "swarmpose-plan/1"
 
@@ -329,6 +331,8 @@ def write_plan(inv: Inventory, scenario: Scenario, out: str | Path) -> dict[str,
         clients = [f"clients-{h.name}" for h in inv.hosts] if inv.security.mtls else []
         if inv.security.mtls and inv.observer_router is not None:
             clients.append(OBSERVER)
+        from swarmpose.tools.deployment.certs import make_pki  # cryptography: only for a plan with TLS
+
         pki = make_pki(root / "ca", {router_user(h.name): _names(h) for h in inv.hosts}, clients)
     users = [*(agent_user(a) for a in scenario.agents()), *(router_user(h.name) for h in inv.hosts), OBSERVER]
     passwords = {u: secrets.token_urlsafe(24) for u in users} if inv.security.auth else {}

@@ -27,6 +27,9 @@ from swarmpose.problem.fields import Fields
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.tools.formats.g2o import read_g2o
 
+# The planes a 3-D team can be seen in: the two coordinates drawn.
+PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+
 
 @dataclass(frozen=True)
 class Poses:

@@ -23,9 +23,8 @@ from matplotlib.lines import Line2D
 from swarmpose.errors import SwarmposeError
 from swarmpose.files import write_atomically
 from swarmpose.tools.evaluation.truth import rigid_alignment
-from swarmpose.tools.plots.inputs import Curve, Picture, Poses
+from swarmpose.tools.plots.inputs import PLANES, Curve, Picture, Poses
 
-PLANES = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
 DPI = 120
 # Above this many poses no heading arrows (they would hide the graph); up to LABELS_MAX, ids are written.
 ARROWS_MAX = 300
