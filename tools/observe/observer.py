@@ -12,6 +12,7 @@ consistency violated: no equilibrium, the mean drifts), ``timeout``.
 
 from __future__ import annotations
 
+import collections
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -28,6 +29,8 @@ from swarmpose.tools.formats.poses import finite_pose_entries
 from swarmpose.tools.observe.feed import TeamFeed
 
 STATUS_PERIOD_S = 0.5
+# The dashboard's Hz: iterations over the last RATE_WINDOW_S of status replies (at least two of them).
+RATE_WINDOW_S = 2.0
 # How often an observer that reads estimates by query (gauss-newton teams) asks every agent.
 ESTIMATES_PERIOD_S = 0.5
 MEAS_RETRY_S = 0.5
@@ -144,6 +147,7 @@ class Observer:
         self._last_estimates = -math.inf
         self._inconsistent_since: float | None = None
         self._mean_track: list[tuple[float, np.ndarray]] = []
+        self._iterations: dict[int, collections.deque[tuple[float, int, int]]] = {}  # (time, inc, k) per status
         self.all_alive_s: float | None = None
         self.first_all_alive_s: float | None = None
         self.verdict_s: float | None = None
@@ -160,6 +164,7 @@ class Observer:
         if now - self._last_status >= STATUS_PERIOD_S:
             self._last_status = now
             self.feed.query_status()
+            self.record_iterations(now)
         self._read_estimates(now)
         judge = self.judge
         if judge is None or not set(judge.agents) <= self.estimates.keys():
@@ -241,13 +246,36 @@ class Observer:
             return f"gathering measurements: {len(self.feed.meas)} agents answered"
         return self.judge.diagnosis(self.options.tol)
 
+    def record_iterations(self, now: float) -> None:
+        """Remember each agent's iteration counter at this status reply (the last RATE_WINDOW_S)."""
+        for agent, st in self.feed.status.items():
+            k, inc = st.get("k"), st.get("inc")
+            if not isinstance(k, int) or not isinstance(inc, int):
+                continue
+            track = self._iterations.setdefault(agent, collections.deque())
+            if track and track[-1][1] != inc:  # a restarted agent counts afresh
+                track.clear()
+            track.append((now, inc, k))
+            while len(track) > 2 and now - track[0][0] > RATE_WINDOW_S:
+                track.popleft()
+
+    def iteration_rate(self, agent: int) -> float | None:
+        """Iterations per second of ``agent`` as the observer saw its counter grow (None before two
+        status replies); the agent's own figure counts only whole seconds, so a team that converges
+        in under one showed 0."""
+        track = self._iterations.get(agent)
+        if not track or len(track) < 2 or track[-1][0] <= track[0][0]:
+            return None
+        (t0, _, k0), (t1, _, k1) = track[0], track[-1]
+        return (k1 - k0) / (t1 - t0)
+
     def _row(self, agent: int, alive: set[int], now: float) -> AgentRow:
         s = self.estimates.get(agent)
         st = self.feed.status.get(agent, {})
         t_norm, x_norm = self.judge.norms(s) if s is not None and self.judge is not None else (None, None)
         return AgentRow(
             id=agent, alive=agent in alive, iteration=st.get("k", s.k if s is not None else None),
-            rate_hz=st.get("rate_hz"),
+            rate_hz=self.iteration_rate(agent),
             last_seen_ms=(now - self.received_at[agent]) * 1000.0 if agent in self.received_at else None,
             t_norm=t_norm, x_norm=x_norm, distance=self.per_agent.get(agent))
 
