@@ -7,15 +7,20 @@
 * ``datasets_dir``: ``../shared/datasets`` itself (skip when absent).
 * ``scenario_file``: a factory writing a generated scenario into ``tmp_path``.
 * ``g2o_file``: a factory writing g2o text into ``tmp_path``.
-* ``run_cli``: runs ``swarmpose …`` in-process and returns ``(code, stdout, stderr)``.
+* ``run_cli``: runs ``swarmpose …`` in-process and returns ``(code, stdout, stderr)``;
+* stress mode: with ``SWARMPOSE_STRESS=1`` in the environment, every test marked ``processes``
+  runs while one CPU-bound process per core (``SWARMPOSE_STRESS=N``: N of them) keeps the machine
+  saturated, as a busy CI machine or a robot's computer is (docs/runtime.md, "Testing under load").
 """
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -130,3 +135,29 @@ def ring(tmp_path: Path) -> Path:
     path = tmp_path / "ring.json"
     save_scenario(generators.paper_ring(5, seed=1), path)
     return path
+
+
+def stress_processes() -> int:
+    """How many CPU-bound processes stress mode runs beside each process test (0: stress mode off)."""
+    value = os.environ.get("SWARMPOSE_STRESS", "").strip()
+    if value in ("", "0"):
+        return 0
+    if value == "1":
+        return os.cpu_count() or 2
+    if not value.isdigit():
+        raise pytest.UsageError(f"SWARMPOSE_STRESS={value!r}: expected 1 (one busy process per core) or a count")
+    return int(value)
+
+
+@pytest.fixture(autouse=True)
+def stress(request: pytest.FixtureRequest) -> Iterator[None]:
+    """In stress mode, keep every core busy while a ``processes`` test runs; stop them, by pid, after it."""
+    count = stress_processes() if request.node.get_closest_marker("processes") else 0
+    burners = [subprocess.Popen([sys.executable, "-c", "while True: pass"], start_new_session=True,
+                                stdin=subprocess.DEVNULL) for _ in range(count)]
+    try:
+        yield
+    finally:
+        for burner in burners:
+            os.killpg(burner.pid, signal.SIGKILL)
+            burner.wait()
