@@ -65,6 +65,7 @@ def test_every_readme_command_runs_as_written(tmp_path: Path) -> None:
     (tmp_path / "tests").mkdir()
     (tmp_path / "tests" / "data").symlink_to(REPO / "tests" / "data")
     (tmp_path / "deploy").symlink_to(REPO / "deploy")
+    (tmp_path / "home").mkdir()
     env = {**os.environ, "HOME": str(tmp_path / "home"),  # evo writes its settings under HOME
            "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     for block in readme_blocks((REPO / "README.md").read_text()):
