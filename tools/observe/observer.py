@@ -15,9 +15,9 @@ from __future__ import annotations
 import collections
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -31,6 +31,9 @@ from swarmpose.tools.observe.feed import TeamFeed
 STATUS_PERIOD_S = 0.5
 # The dashboard's Hz: iterations over the last RATE_WINDOW_S of status replies (at least two of them).
 RATE_WINDOW_S = 2.0
+# The report's convergence history: every evaluation (one a poll) up to this many, evenly thinned beyond.
+REPORT_HISTORY_POINTS = 600
+T = TypeVar("T")
 # How often an observer that reads estimates by query (gauss-newton teams) asks every agent.
 ESTIMATES_PERIOD_S = 0.5
 MEAS_RETRY_S = 0.5
@@ -106,6 +109,13 @@ def iteration_stats(status: Mapping[int, dict[str, Any]]) -> dict[str, float | N
     if not ks:
         return {"min": None, "median": None, "max": None}
     return {"min": min(ks), "median": float(np.median(ks)), "max": max(ks)}
+
+
+def evenly_sampled(points: Sequence[T], limit: int) -> list[T]:
+    """At most ``limit`` of ``points``, evenly spaced, the first and the last always among them."""
+    if len(points) <= limit:
+        return list(points)
+    return [points[k] for k in np.unique(np.linspace(0, len(points) - 1, limit).round().astype(int))]
 
 
 def log10_or_nan(value: float | None) -> float:
@@ -325,7 +335,7 @@ class Observer:
             "equilibrium": None,
             "error_to_truth": None,
             "events": [{"t": t, "event": kind, "agent": a} for t, kind, a in self.feed.event_log()],
-            "history": [{"t": t, "log10_distance": h} for t, h in self.history[::10]],
+            "history": [{"t": t, "log10_distance": h} for t, h in evenly_sampled(self.history, REPORT_HISTORY_POINTS)],
             "faults": {str(a): {**s.get("counters", {}), "stale": s.get("stale"), "resumed_from": s.get("resumed_from"),
                                 "resume": s.get("resume"), "inc": s.get("inc")} for a, s in sorted(status.items())},
         }
