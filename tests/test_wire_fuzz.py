@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 from swarmpose.consensus import messages
 from swarmpose.runtime import wire
 from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.tools.bench.agent import legacy_floats
 
 CORPUS_SIZE = 100_000
 KEY_ID = 3
@@ -156,3 +157,26 @@ def test_decoders_never_raise(payload):
     for result in (messages.decode_state(payload, KEY_ID), messages.decode_measurements(payload, KEY_ID),
                    wire.decode_status(payload, KEY_ID)):
         assert isinstance(result, (wire.Rejected, messages.State, messages.MeasurementSet, dict))
+
+
+class _Float(float):
+    """A float subclass (msgpack never makes one; the value check must still treat it as before)."""
+
+
+_entries = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-(2**64), 2**64), st.booleans(),
+                     st.floats(min_value=1e307, max_value=1.7e308), st.just("1.0"), st.none(),
+                     st.floats(allow_nan=False).map(_Float))
+
+
+@settings(max_examples=500, deadline=None)
+@given(value=st.one_of(st.lists(_entries, max_size=6), st.tuples(st.floats()), st.none()),
+       length=st.integers(0, 6))
+def test_hot_path_value_check_decides_as_the_numpy_one(value: object, length: int) -> None:
+    """wire.floats (checks on the list) accepts and rejects exactly as the numpy check it replaced,
+    with the same values: overflowing sums of finite entries, infinities, NaN, bools, ints, strings."""
+    got, want = wire.floats(value, length), legacy_floats(value, length)
+    if isinstance(want, wire.Rejected):
+        assert got == want
+    else:
+        assert isinstance(got, np.ndarray) and got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)

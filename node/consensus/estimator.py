@@ -8,12 +8,14 @@ consistency (19)/(20)); then every iteration takes one Euler step of (1) with in
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from swarmpose.consensus import law
+from swarmpose.consensus.agent_law import AgentLaw
 from swarmpose.consensus.law import Bundle, LocalMeasurements, build_local
 from swarmpose.consensus.messages import (
     MeasurementSet,
@@ -58,6 +60,8 @@ class ConsensusEstimator:
         else:
             self._x = problem.initial_x.astype(np.float64).copy()
         self.local: LocalMeasurements | None = None
+        self._law: AgentLaw | None = None
+        self._order: list[int] = []
         self._residual = float("nan")
         self.agent = problem.agent
         self.neighbours = problem.neighbours.tolist()
@@ -101,6 +105,8 @@ class ConsensusEstimator:
         if self.eps is None:
             degrees = [self.local.degree] + [len(np.unique(m.to)) for m in neighbour_measurements.values()]
             self.eps = law.step_size(max(degrees))
+        self._law = AgentLaw(self.local, self.mode, self.law)
+        self._order = self.local.neighbours.tolist()
 
     def resume(self, own_state: State) -> None:
         """Continue from a published estimate; in ``translation`` mode the rotation stays the known one."""
@@ -109,19 +115,19 @@ class ConsensusEstimator:
             self._x = own_state.x.copy()
 
     def step(self, latest: Mapping[int, State], scale: float = 1.0) -> None:
-        assert self.local is not None, "start() must run before step()"
-        assert self.eps is not None  # start() sets it when not given
-        nbrs = self.local.neighbours.tolist()
-        t_nb = np.stack([latest[j].t for j in nbrs])
-        x_nb = np.stack([latest[j].x for j in nbrs])
-        with np.errstate(all="ignore"):
-            t_dot, x_dot = law.velocities(self.local, self._t, self._x, t_nb, x_nb, self.mode, self.law)
-            t_new, x_new = self._t + scale * self.eps * t_dot, self._x + scale * self.eps * x_dot
-        self._residual = float(np.sqrt(np.sum(t_dot**2) + np.sum(x_dot**2)))
-        if np.all(np.isfinite(t_new)) and np.all(np.isfinite(x_new)):
+        """One Euler step of (1) (:class:`~.agent_law.AgentLaw`, the law in plain floats)."""
+        assert self._law is not None and self.eps is not None, "start() must run before step()"
+        states = [latest[j] for j in self._order]
+        t_i, x_i = self._t.tolist(), self._x.tolist()
+        t_dot, x_dot = self._law.velocities(t_i, x_i, [s.t.tolist() for s in states], [s.x.tolist() for s in states])
+        h = scale * self.eps
+        t_new = [t + h * v for t, v in zip(t_i, t_dot, strict=True)]
+        x_new = [x + h * v for x, v in zip(x_i, x_dot, strict=True)]
+        self._residual = math.sqrt(sum(v * v for v in t_dot) + sum(v * v for v in x_dot))
+        if all(math.isfinite(v) for v in t_new) and all(math.isfinite(v) for v in x_new):
             # finite but absurd neighbour values (the wire admits any finite float) can overflow the
             # law; such a step is not taken, so the estimate stays finite and recovers with sane values
-            self._t, self._x = t_new, x_new
+            self._t, self._x = np.array(t_new), np.array(x_new)
 
     @property
     def t(self) -> np.ndarray:

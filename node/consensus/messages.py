@@ -39,6 +39,7 @@ from swarmpose.runtime.wire import (
 )
 
 MAX_STATE_BYTES = 4096
+_STATE_KEYS = frozenset({"id", "inc", "k", "t", "x", "stamp"})
 
 
 @dataclass(frozen=True)
@@ -92,7 +93,7 @@ def decode_state(payload: bytes, key_id: int, dimension: int = 3) -> State | Rej
         return Rejected("schema")
     if msg.get("v") != VERSION:
         return Rejected("version" if "v" in msg else "schema")
-    if not {"id", "inc", "k", "t", "x", "stamp"} <= msg.keys():
+    if not _STATE_KEYS <= msg.keys():
         return Rejected("schema")
     if not (is_int(msg["id"]) and is_int(msg["inc"]) and is_int(msg["k"])):
         return Rejected("type")

@@ -21,6 +21,7 @@ space does not grow.  The newest valid copy (by stamp) wins.
 from __future__ import annotations
 
 import functools
+import gc
 import os
 import secrets
 import threading
@@ -216,8 +217,13 @@ class Agent:
             queryables += [session.declare_queryable(f"{self.prefix}/agent/{j}/state",
                                                      functools.partial(self._on_held_state_query, j))
                            for j in self.neighbours]
-            subscribers = [session.declare_subscriber(f"{self.prefix}/agent/{j}/state",
-                                                      functools.partial(self._on_state, j)) for j in self.neighbours]
+            # Run on Zenoh's receive thread (indirect=False): the default hands every sample to a
+            # Python thread of its own per subscriber, a wake-up and a GIL hand-over per message
+            # that cost more than decoding it (docs/consensus.md, "Hot path").
+            subscribers = [session.declare_subscriber(
+                f"{self.prefix}/agent/{j}/state", zenoh.handlers.Callback(functools.partial(self._on_state, j),
+                                                                          indirect=False))
+                for j in self.neighbours]
             # A lock-step estimator cannot skip a message: block rather than drop when the link is busy.
             congestion = zenoh.CongestionControl.BLOCK if self.estimator.lockstep else zenoh.CongestionControl.DROP
             publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True,
@@ -252,6 +258,9 @@ class Agent:
         for late joiners.
         """
         opts = self.options
+        # What start-up built (modules, the estimator's constants) lives as long as the process: out of
+        # the collector's generations, so its full collections do not walk it again and again.
+        gc.freeze()
         period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
         heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
         clock = _LoopClock(time.monotonic(), period or IDLE_WAIT_S)

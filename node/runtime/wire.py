@@ -27,6 +27,7 @@ MAX_MEAS_ENTRIES = 10000
 # Pose lists of the multi-pose messages (9 floats a 3-D rotation).
 MAX_POSES = 100000
 FLOAT64 = np.dtype("<f8")
+_PLAIN_NUMBERS = frozenset({float, int})
 
 
 @dataclass(frozen=True)
@@ -59,15 +60,21 @@ def is_int(value: Any) -> bool:
 
 
 def floats(value: Any, length: int) -> np.ndarray | Rejected:
-    """A list of ``length`` finite numbers (not bools) as float64."""
+    """A list of ``length`` finite numbers (not bools) as float64.
+
+    Checked on the Python list (no numpy call on the accepting path of the common case, which
+    is the receive hot path): exact ``float``/``int`` entries are numbers, and a finite sum
+    means every entry is finite (any infinity or NaN makes the sum non-finite); otherwise the
+    entries are checked one by one, with the same outcome."""
     if not isinstance(value, list):
         return Rejected("type")
     if len(value) != length:
         return Rejected("shape")
-    if not all(isinstance(v, (float, int)) and not isinstance(v, bool) for v in value):
+    if not set(map(type, value)) <= _PLAIN_NUMBERS and not all(
+            isinstance(v, (float, int)) and not isinstance(v, bool) for v in value):
         return Rejected("type")
     arr = np.array(value, dtype=np.float64)
-    if not np.all(np.isfinite(arr)):
+    if not math.isfinite(sum(value)) and not np.all(np.isfinite(arr)):
         return Rejected("nonfinite")
     return arr
 

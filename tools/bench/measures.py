@@ -36,3 +36,19 @@ def messages_per_s(report: dict) -> float:
     first_join = min((e["t"] for e in report["events"] if e["event"] == "join"), default=0.0)
     running_s = (report["verdict_s"] or report["wall_s"]) - first_join
     return report["messages"]["received"] / max(running_s, 1e-9)
+
+
+def thread_cpu_seconds(pid: int) -> dict[str, float]:
+    """CPU seconds of a live process by thread: ``main`` (the Python main thread), else the thread's
+    name (Zenoh's ``rx-0``, ``tx-0``, …; ``python3`` for Python threads, e.g. Zenoh's callback threads),
+    summed over threads of the same name."""
+    out: dict[str, float] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            stat = (task / "stat").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        name = "main" if task.name == str(pid) else stat[stat.index("(") + 1 : stat.rindex(")")]
+        fields = stat.rsplit(")", 1)[1].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+    return out

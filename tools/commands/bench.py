@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmpose.runtime.flags import add_flags, from_namespace
+from swarmpose.tools.bench.agent import AgentBench, bench_agent
 from swarmpose.tools.bench.distributed import DistributedBench, bench_distributed
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
 from swarmpose.tools.bench.runtime import RuntimeBench, bench_runtime
@@ -61,6 +62,8 @@ TEAM_BENCHES = (
                 bench_faults, _all_converged),
     _team_bench("distributed", "gauss-newton agent processes on benchmark graphs and small teams", DistributedBench,
                 bench_distributed, lambda doc: True),
+    _team_bench("agent", "CPU per iteration of one consensus agent: in process (old path vs new) and in a real team",
+                AgentBench, bench_agent, lambda doc: True),
     _team_bench("tls", "time to converge and messages/s with and without TLS, auth and ACL", TlsBench, bench_tls,
                 lambda doc: all(r["converged"] for rows in doc["runs"].values() for r in rows)),
 )
