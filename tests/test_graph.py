@@ -136,15 +136,17 @@ def test_laplacian_extremes_of_a_ring():
 
 @pytest.fixture
 def eigsh_calls(monkeypatch):
-    """Count the calls to the sparse eigensolver inside swarmpose.problem.graph."""
+    """Count the calls to the sparse eigensolver (swarmpose.problem.graph imports it when first needed)."""
+    import scipy.sparse.linalg as spla
+
     calls = []
-    real = G.eigsh
+    real = spla.eigsh
 
     def spy(*args, **kwargs):
         calls.append(kwargs.get("sigma"))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(G, "eigsh", spy)
+    monkeypatch.setattr(spla, "eigsh", spy)
     return calls
 
 

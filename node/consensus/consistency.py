@@ -12,7 +12,6 @@ translations in metres.
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csgraph
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
@@ -145,6 +144,8 @@ def pairwise_violation(graph: PoseGraph) -> dict[str, float]:
 
 def _spanning_tree(n: int, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """BFS order from vertex 0 and each vertex's parent (−1 for the root)."""
+    from scipy.sparse import csgraph
+
     order, parent = csgraph.breadth_first_order(adjacency(n, i, j), 0, directed=False, return_predecessors=True)
     if len(order) != n:
         raise SwarmposeError("cycle closure needs a connected measurement graph")

@@ -29,10 +29,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-import scipy.sparse as sp
 
 from swarmpose.consensus.consistency import (
     BROKEN_EDGE_FACTOR,
@@ -45,6 +44,9 @@ from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation, so3
 from swarmpose.problem.graph import PoseGraph
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 
 class RawMeasurements(Protocol):
@@ -324,12 +326,16 @@ class StackedMeasurements:
     @cached_property
     def _S(self) -> sp.csr_matrix:
         """Row-to-agent summation matrix (n × rows): ``S @ rows`` sums each agent's rows."""
+        import scipy.sparse as sp  # the stacked law only (simulator, observer): an agent never loads scipy
+
         m = len(self.agent)
         return sp.csr_matrix((np.ones(m), (self.agent, np.arange(m))), shape=(self.n, m))
 
     @cached_property
     def _minus_laplacian(self) -> sp.csr_matrix:
         """``−L`` of the neighbour structure: ``(−L t)_i = Σ_j (t_j − t_i)``."""
+        import scipy.sparse as sp
+
         m = len(self.agent)
         A = sp.csr_matrix((np.ones(m), (self.agent, self.neighbour)), shape=(self.n, self.n))
         return (A - sp.diags(self.degrees.astype(np.float64))).tocsr()

@@ -2,7 +2,9 @@
 the axis-angle interaction matrix, and random rotations.
 
 Every function is vectorised over leading batch axes (``(..., 3)`` vectors, ``(..., 3, 3)``
-matrices) and works in float64.  Conventions:
+matrices) and works in float64.  :func:`exp` and :func:`log` are numpy (an agent process runs
+them and never loads scipy: docs/consensus.md, "Start-up"); the quaternion conversions and
+the random rotations use scipy's ``Rotation``, imported when first called.  Conventions:
 
 * axis-angle ``x = θ·u`` with ``θ = ‖x‖``, ``R = exp(x^)`` (consensus paper, §II);
 * quaternions in g2o order ``(qx, qy, qz, qw)``;
@@ -12,9 +14,9 @@ matrices) and works in float64.  Conventions:
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from swarmpose.errors import GeometryError
 
@@ -63,20 +65,70 @@ def _batched(fn: Callable[[np.ndarray], np.ndarray], arr: np.ndarray, tail: int)
     return out.reshape(lead + out.shape[1:])
 
 
+def _rotation_class() -> Any:
+    """scipy's ``Rotation`` (imported on first use: the agent's code paths never need it)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
 def exp(x: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``exp(x^)`` of axis-angle vectors ``(..., 3)`` (Rodrigues)."""
+    """Rotation matrices ``exp(x^)`` of axis-angle vectors ``(..., 3)`` (Rodrigues).
+
+    ``R = I + (sinθ/θ)·x^ + (2 sin²(θ/2)/θ²)·x^²``: the half-angle form of ``(1 − cosθ)/θ²`` has no
+    cancellation as θ → 0; below ``SMALL_ANGLE`` both coefficients are their Taylor series.
+    """
     x = np.asarray(x, dtype=np.float64)
-    return _batched(lambda f: Rotation.from_rotvec(f).as_matrix(), x, 1)
+    theta2 = np.sum(x * x, axis=-1)
+    small = theta2 < SMALL_ANGLE * SMALL_ANGLE
+    theta = np.sqrt(np.where(small, 1.0, theta2))
+    half = np.sin(0.5 * theta)
+    s = np.where(small, 1.0 - theta2 / 6.0, np.sin(theta) / theta)
+    k = np.where(small, 0.5 - theta2 / 24.0, 2.0 * half * half / (theta * theta))
+    X = hat(x)
+    return np.eye(3) + s[..., None, None] * X + k[..., None, None] * (X @ X)
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(qx, qy, qz, qw)`` of ``(m, 3, 3)`` rotations, from the largest of
+    ``(R_00, R_11, R_22, tr R)`` (Shepperd/Markley, as scipy does): no cancellation at any angle."""
+    diag = np.stack([R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]], axis=-1)
+    trace = diag.sum(axis=-1)
+    choice = np.argmax(np.concatenate([diag, trace[..., None]], axis=-1), axis=-1)
+    q = np.empty((len(R), 4))
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        rows = choice == i
+        Ri = R[rows]
+        q[rows, i] = 1.0 - trace[rows] + 2.0 * Ri[:, i, i]
+        q[rows, j] = Ri[:, j, i] + Ri[:, i, j]
+        q[rows, k] = Ri[:, k, i] + Ri[:, i, k]
+        q[rows, 3] = Ri[:, k, j] - Ri[:, j, k]
+    rows = choice == 3
+    Rt = R[rows]
+    q[rows, 0] = Rt[:, 2, 1] - Rt[:, 1, 2]
+    q[rows, 1] = Rt[:, 0, 2] - Rt[:, 2, 0]
+    q[rows, 2] = Rt[:, 1, 0] - Rt[:, 0, 1]
+    q[rows, 3] = 1.0 + trace[rows]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
 def log(R: np.ndarray) -> np.ndarray:
     """Axis-angle vectors ``log(R)^∨`` with ``θ ∈ [0, π]``.
 
-    Goes through the quaternion (scipy), which is accurate both as θ → 0 and as θ → π,
-    where the textbook formula ``θ/(2 sinθ)·(R − Rᵀ)`` loses all precision.
+    Goes through the quaternion, which is accurate both as θ → 0 and as θ → π, where the
+    textbook formula ``θ/(2 sinθ)·(R − Rᵀ)`` loses all precision: ``θ = 2·atan2(‖q_v‖, q_w)``
+    with ``q_w ≥ 0``, ``x = θ/sin(θ/2)·q_v`` (its Taylor series ``2 + θ²/12 + 7θ⁴/2880`` for small θ).
     """
     R = np.asarray(R, dtype=np.float64)
-    return _batched(lambda f: Rotation.from_matrix(f).as_rotvec(), R, 2)
+    q = _quaternion(R.reshape(-1, 3, 3)).reshape(R.shape[:-2] + (4,))
+    q = np.where(q[..., 3:4] < 0.0, -q, q)
+    vec = q[..., :3]
+    theta = 2.0 * np.arctan2(np.linalg.norm(vec, axis=-1), q[..., 3])
+    small = theta <= 1e-3
+    safe = np.where(small, 1.0, theta)
+    scale = np.where(small, 2.0 + theta**2 / 12.0 + 7.0 * theta**4 / 2880.0, safe / np.sin(0.5 * safe))
+    return scale[..., None] * vec
 
 
 def angle(R: np.ndarray) -> np.ndarray:
@@ -96,13 +148,13 @@ def from_quaternion(q: np.ndarray) -> np.ndarray:
     if np.any(norms < MIN_QUATERNION_NORM):
         raise GeometryError(f"quaternion norm {float(np.min(norms)):.3g} is too close to zero to normalise")
     q = q / norms[..., None]
-    return _batched(lambda f: Rotation.from_quat(f).as_matrix(), q, 1)
+    return _batched(lambda f: _rotation_class().from_quat(f).as_matrix(), q, 1)
 
 
 def to_quaternion(R: np.ndarray) -> np.ndarray:
     """Quaternions ``(qx, qy, qz, qw)`` with ``qw ≥ 0`` of ``(..., 3, 3)`` rotations."""
     R = np.asarray(R, dtype=np.float64)
-    q = _batched(lambda f: Rotation.from_matrix(f).as_quat(), R, 2)
+    q = _batched(lambda f: _rotation_class().from_matrix(f).as_quat(), R, 2)
     return np.where(q[..., 3:4] < 0.0, -q, q)
 
 
@@ -195,7 +247,7 @@ def random_rotations(rng: np.random.Generator, size: int | tuple[int, ...] = ())
     """Rotations drawn uniformly (Haar measure) on SO(3), as in the consensus paper's §VI."""
     shape = (size,) if isinstance(size, int) else tuple(size)
     count = int(np.prod(shape)) if shape else 1
-    mats = Rotation.random(count, random_state=rng).as_matrix()
+    mats = _rotation_class().random(count, random_state=rng).as_matrix()
     return mats.reshape(shape + (3, 3))
 
 

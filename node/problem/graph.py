@@ -4,18 +4,23 @@ A :class:`PoseGraph` holds ``n`` poses and ``m`` *directed* measurements ``k = (
 each a relative pose ``(t̃_k, R̃_k)`` of pose ``j_k`` seen from pose ``i_k`` plus optional
 information.  Several measurements of the same pair are separate measurements: every
 sparse matrix here (Laplacian, incidence) counts each one, as the cost functions do.
+
+scipy is imported by the functions that build sparse matrices, when first called: loading a
+scenario (and checking that it is connected, :func:`components`) needs none, so an agent
+process never loads scipy (docs/consensus.md, "Start-up").
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse import csgraph
-from scipy.sparse.linalg import eigsh
 
 from swarmpose.errors import DisconnectedGraphError
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 # Above this many vertices spectra come from a sparse eigensolver, not a dense one.
 DENSE_SPECTRUM_MAX = 400
@@ -81,6 +86,8 @@ class PoseGraph:
 
 def adjacency(n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray | None = None) -> sp.csr_matrix:
     """Symmetric weighted adjacency (n×n); repeated measurements add their weights."""
+    import scipy.sparse as sp
+
     w = np.ones(len(i)) if weights is None else np.asarray(weights, dtype=np.float64)
     rows = np.concatenate([i, j])
     cols = np.concatenate([j, i])
@@ -91,6 +98,8 @@ def adjacency(n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray | None =
 
 def laplacian(n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray | None = None) -> sp.csr_matrix:
     """Weighted Laplacian ``D − W`` with every measurement counted (self-loops excluded)."""
+    import scipy.sparse as sp
+
     W = adjacency(n, i, j, weights)
     deg = np.asarray(W.sum(axis=1)).ravel()
     return (sp.diags(deg) - W).tocsr()
@@ -98,6 +107,8 @@ def laplacian(n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray | None =
 
 def incidence(n: int, i: np.ndarray, j: np.ndarray, anchor: int | None = 0) -> sp.csr_matrix:
     """Directed incidence matrix Ā (m×n), or the reduced A without column ``anchor``."""
+    import scipy.sparse as sp
+
     m = len(i)
     rows = np.concatenate([np.arange(m), np.arange(m)])
     cols = np.concatenate([i, j])
@@ -116,10 +127,27 @@ def neighbours(n: int, i: np.ndarray, j: np.ndarray) -> list[np.ndarray]:
 
 
 def components(n: int, i: np.ndarray, j: np.ndarray) -> list[list[int]]:
-    """Connected components of the undirected graph, largest first."""
-    count, labels = csgraph.connected_components(adjacency(n, i, j), directed=False)
-    groups = [np.flatnonzero(labels == c).tolist() for c in range(count)]
-    return sorted(groups, key=lambda g: (-len(g), g[0]))
+    """Connected components of the undirected graph, largest first (each sorted, ties by first vertex).
+
+    Union–find with path halving over the edge list, in plain Python: linear in the edges and
+    without scipy (every agent process checks its scenario's connectivity at start-up).
+    """
+    parent = list(range(n))
+
+    def root(v: int) -> int:
+        while parent[v] != v:
+            parent[v] = parent[parent[v]]
+            v = parent[v]
+        return v
+
+    for a, b in zip(np.asarray(i).tolist(), np.asarray(j).tolist(), strict=True):
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+    groups: dict[int, list[int]] = {}
+    for v in range(n):
+        groups.setdefault(root(v), []).append(v)
+    return sorted(groups.values(), key=lambda g: (-len(g), g[0]))
 
 
 def check_connected(n: int, i: np.ndarray, j: np.ndarray, source: str | None = None) -> None:
@@ -150,6 +178,9 @@ def laplacian_extremes(L: sp.spmatrix) -> tuple[float, float]:
     if n <= DENSE_SPECTRUM_MAX:
         ev = np.linalg.eigvalsh(L.toarray())
         return float(ev[1]), float(ev[-1])
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import eigsh
+
     L = sp.csc_matrix(L, dtype=np.float64)
     lam_max = float(eigsh(L, k=1, which="LA", return_eigenvectors=False, tol=1e-8)[0])
     sigma = -1e-3 * max(lam_max, 1.0) / n

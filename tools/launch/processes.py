@@ -2,9 +2,13 @@
 
 Children are started with ``subprocess`` (fork + immediate exec, never a bare fork of a
 process that has Zenoh threads) and ``--watch-parent``, so even if the parent is killed
-with SIGKILL they notice within a fraction of a second and exit.  :class:`ProcessGroup`
-stops every child it started — SIGTERM, then SIGKILL after a grace period — on normal
-exit, on an exception, and on SIGINT/SIGTERM of the parent.
+with SIGKILL they notice within a fraction of a second and exit.  With ``zygote=True``
+agents are instead forked by a pre-imported launcher (:mod:`swarmpose.runtime.zygote`, itself
+started by fork + exec and single-threaded, without any Zenoh session, when it forks), so a
+team pays for the interpreter and the imports once rather than once per agent; each agent
+watches the zygote, which ends when this process does.  :class:`ProcessGroup` stops every
+child it started — SIGTERM, then SIGKILL after a grace period, by pid (a pidfd for forked
+agents) — on normal exit, on an exception, and on SIGINT/SIGTERM of the parent.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from types import FrameType
 from typing import Any, Self
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.tools.launch.zygote import ForkedChild, Zygote
 
 GRACE_S = 2.0
 
@@ -55,7 +60,7 @@ class Child:
 
     name: str
     args: list[str]
-    popen: subprocess.Popen
+    popen: subprocess.Popen | ForkedChild
     log: Path
     expected_exit: bool = False
 
@@ -69,10 +74,12 @@ class Child:
 class ProcessGroup:
     """Every child process of one ``spawn``; a context manager that stops them all."""
 
-    def __init__(self, log_dir: str | None = None) -> None:
+    def __init__(self, log_dir: str | None = None, zygote: bool = False) -> None:
         self.log_dir = Path(log_dir or tempfile.mkdtemp(prefix="swarmpose-"))
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.children: dict[str, Child] = {}
+        self.use_zygote = zygote
+        self.zygote: Zygote | None = None  # started with the first agent
         self._previous_handlers: dict[int, _Handler] = {}
 
     def __enter__(self) -> Self:
@@ -90,13 +97,21 @@ class ProcessGroup:
         raise KeyboardInterrupt(f"signal {signum}")
 
     def start(self, name: str, args: list[str]) -> Child:
-        """Start ``swarmpose ARGS --watch-parent`` as child ``name``; output to ``<log_dir>/<name>.log``."""
+        """Start ``swarmpose ARGS --watch-parent`` as child ``name``; output to ``<log_dir>/<name>.log``.
+
+        With ``zygote``, an ``agent`` is forked by the zygote and watches it instead."""
         log = self.log_dir / f"{name}.log"
-        with open(log, "ab") as out:
-            popen = subprocess.Popen(
-                cli_command(*args, "--watch-parent", str(os.getpid())), stdin=subprocess.DEVNULL, stdout=out,
-                stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
-            )
+        popen: subprocess.Popen | ForkedChild
+        if self.use_zygote and args and args[0] == "agent":
+            if self.zygote is None:
+                self.zygote = Zygote(self.log_dir / "zygote.log")
+            popen = self.zygote.fork([*args[1:], "--watch-parent", str(self.zygote.pid)], log)
+        else:
+            with open(log, "ab") as out:
+                popen = subprocess.Popen(
+                    cli_command(*args, "--watch-parent", str(os.getpid())), stdin=subprocess.DEVNULL, stdout=out,
+                    stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                )
         child = Child(name, list(args), popen, log)
         self.children[name] = child
         return child
@@ -148,3 +163,6 @@ class ProcessGroup:
             except subprocess.TimeoutExpired:
                 c.popen.kill()
                 c.popen.wait()
+        if self.zygote is not None:
+            self.zygote.stop()
+            self.zygote = None

@@ -36,6 +36,7 @@ class SpawnOptions:
     agent: AgentSettings = field(default_factory=AgentSettings)
     tol: float = 1e-6
     timeout_s: float = 60.0
+    zygote: bool = True  # fork the agents from a pre-imported launcher (ProcessGroup), not exec each one
 
 
 class TeamAborted(SwarmposeError):
@@ -88,7 +89,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
     if any(e.action.endswith("router") for e in schedule) and options.connect:
         raise SwarmposeError("a fault schedule that kills the router needs spawn's own router (no --connect)")
     settings = options.agent
-    with ProcessGroup(options.logs) as group:
+    with ProcessGroup(options.logs, zygote=options.zygote) as group:
         if options.connect:
             endpoint = options.connect
         else:
