@@ -45,8 +45,9 @@ def test_the_zygote_forks_with_one_thread_and_the_agents_open_their_own_sessions
         assert a.popen.wait(timeout=20) == 1  # the agent's one-line error for a missing scenario
         assert "swarmpose agent: error:" in (tmp_path / "agent-0.log").read_text()
         assert group.crashed() == [a]
-        b = group.start("agent-1", ["agent", "--scenario", "missing.json"])  # argparse/usage path
-        assert b.popen.wait(timeout=20) == 1
+        # agents that exit at once, their exit reports racing the fork replies
+        quick = [group.start(f"agent-{k}", ["agent", "--scenario", "missing.json"]) for k in range(1, 9)]
+        assert [c.popen.wait(timeout=20) for c in quick] == [1] * 8
         assert _tasks(group.zygote.pid) == 1
         zygote_pid = group.zygote.pid
     assert _gone(zygote_pid, 5.0)

@@ -8,6 +8,7 @@ child, an exception — every child it started is stopped before it returns.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -89,6 +90,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
     if any(e.action.endswith("router") for e in schedule) and options.connect:
         raise SwarmposeError("a fault schedule that kills the router needs spawn's own router (no --connect)")
     settings = options.agent
+    launched = time.monotonic()
     with ProcessGroup(options.logs, zygote=options.zygote) as group:
         if options.connect:
             endpoint = options.connect
@@ -113,7 +115,11 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
+        observing = time.monotonic() - launched
         result = observe(watch, dashboard=dashboard, abort=abort, on_tick=faults.tick, hold=faults.running)
+        alive = result.report.get("first_all_alive_s")
+        # the observer's clock starts after the router and the agents were launched
+        result.report["launch_to_all_alive_s"] = None if alive is None else observing + alive
         result.report["logs"] = str(group.log_dir)
         result.report["faults_applied"] = faults.applied
         if before_stop is not None:

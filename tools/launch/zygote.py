@@ -96,7 +96,8 @@ class Zygote:
                                           stdout=subprocess.PIPE, stderr=err, env=env)
         assert self.popen.stdin is not None and self.popen.stdout is not None
         self._stdin, self._stdout = self.popen.stdin, self.popen.stdout
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # one fork request at a time
+        self._table_lock = threading.Lock()  # the children and early exits (the reader takes only this one)
         self._forks: queue.Queue[dict[str, Any]] = queue.Queue()
         self._children: dict[int, ForkedChild] = {}
         self._early_exits: dict[int, int] = {}
@@ -119,7 +120,7 @@ class Zygote:
             elif "pid" in msg or "error" in msg:
                 self._forks.put(msg)
             elif "exit" in msg:
-                with self._lock:
+                with self._table_lock:
                     child = self._children.get(int(msg["exit"]))
                     if child is None:
                         self._early_exits[int(msg["exit"])] = int(msg["code"])
@@ -144,8 +145,9 @@ class Zygote:
                 raise SwarmposeError(str(answer["error"]))
             pid = int(answer["pid"])
             child = ForkedChild(pid, self)
-            self._children[pid] = child
-            code = self._early_exits.pop(pid, None)
+            with self._table_lock:
+                self._children[pid] = child
+                code = self._early_exits.pop(pid, None)
         if code is not None:
             child._exited(code)
         return child
