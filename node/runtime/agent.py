@@ -33,7 +33,7 @@ from typing import Any
 import zenoh
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.runtime import wire, zconfig
+from swarmpose.runtime import gil, wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
 from swarmpose.runtime.neighbours import NeighbourTable
@@ -115,6 +115,7 @@ class Agent:
 
     # -- Zenoh callbacks ----------------------------------------------------------------
     def _on_state(self, j: int, sample: zenoh.Sample) -> None:
+        gil.keep_thread_state()  # runs on a Zenoh thread: keep its Python thread state between messages
         payload = sample.payload.to_bytes()
         if self.options.faults.admit(j, payload) and self.table.offer(j, payload):
             self._news.set()

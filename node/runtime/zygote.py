@@ -5,8 +5,9 @@
 line on stdin — ``{"args": [agent flags], "log": path}`` — and answers on stdout with one JSON
 line each: ``{"ready": true, "tasks": T}`` once, ``{"pid": P}`` per forked agent (``{"error": why}`` if it
 refused), ``{"exit": P, "code": C}`` when an agent ends (C as ``Popen.returncode``: negative for a signal).  A forked
-child writes its output to ``log`` (appended, as an exec'd agent does) and runs
-``swarmpose.runtime.main`` with ``args``; it never returns into the zygote's loop.
+child writes its output to ``log`` (appended, as an exec'd agent does), takes the command line
+an exec'd agent would have (``setproctitle``: ``ps`` and cleanups by namespace see the same) and
+runs ``swarmpose.runtime.main`` with ``args``; it never returns into the zygote's loop.
 
 Why fork is safe here: the zygote never opens a Zenoh session (nothing here imports more than
 the module) and runs one thread — it refuses to fork otherwise (``tasks`` in ``/proc/self/task``
@@ -28,6 +29,8 @@ import sys
 import traceback
 from typing import Any
 
+import setproctitle
+
 import swarmpose.consensus.estimator  # noqa: F401  (the agent's estimator family, imported before the forks)
 from swarmpose.runtime import main as agent_main
 
@@ -48,6 +51,8 @@ def _run_child(args: list[str], log: str) -> None:
     for sig in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    # the command line an exec'd agent has, so that ps, pgrep and cleanups by namespace see the same
+    setproctitle.setproctitle(" ".join([sys.executable, "-m", "swarmpose.runtime.main", *args]))
     random.seed()
     code = 1
     try:
