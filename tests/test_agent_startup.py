@@ -83,3 +83,24 @@ def test_components_match_scipy(n: int, edges: list[tuple[int, int]]) -> None:
     count, labels = csgraph.connected_components(adjacency(n, i, j), directed=False)
     want = sorted((np.flatnonzero(labels == c).tolist() for c in range(count)), key=lambda g: (-len(g), g[0]))
     assert components(n, i, j) == want
+
+
+def test_the_zygote_loads_no_scipy_and_starts_with_one_thread() -> None:
+    code = ("import os, sys; os.environ['OPENBLAS_NUM_THREADS'] = '1'; import swarmpose.runtime.zygote as z; "
+            "print('scipy' in sys.modules, z.task_count())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.stdout.split() == ["False", "1"], out.stderr
+
+
+def test_a_preloaded_scenario_is_used_until_its_file_changes(tmp_path: Path) -> None:
+    from swarmpose.runtime import main
+
+    path = tmp_path / "rg6.json"
+    save_scenario(random_geometric(6, seed=1), path)
+    main.preload_scenario(str(path))
+    first = main._scenario(str(path))
+    assert main._scenario(str(path)) is first
+    save_scenario(random_geometric(7, seed=1), path)
+    assert main._scenario(str(path)).n == 7
+    main.preload_scenario(str(tmp_path / "missing.json"))  # an unreadable file is left to the agent to report
+    assert str(tmp_path / "missing.json") not in main._PRELOADED

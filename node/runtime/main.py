@@ -7,14 +7,43 @@ estimator family only — none of the operator tools.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.agent_file import AgentData, AgentFile, ScenarioAgent, classify_configs
-from swarmpose.problem.scenario import load_scenario
+from swarmpose.problem.scenario import Scenario, load_scenario
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.runtime.settings import AgentSettings, make_agent
+
+# Scenarios parsed before this process was forked from the zygote (swarmpose.runtime.zygote), by
+# path, with the (mtime, size) they were read at: a changed file is read again.
+_PRELOADED: dict[str, tuple[tuple[int, int], Scenario]] = {}
+
+
+def _stamp(path: str) -> tuple[int, int]:
+    st = os.stat(path)
+    return st.st_mtime_ns, st.st_size
+
+
+def preload_scenario(path: str) -> None:
+    """Parse ``path`` now, so that the agents forked from this process afterwards find it parsed
+    (every agent of a team reads the same file: once in the zygote instead of once per agent)."""
+    try:
+        _PRELOADED[path] = (_stamp(path), load_scenario(path))
+    except (OSError, SwarmposeError):
+        pass  # each agent reads it itself and reports the error on its own
+
+
+def _scenario(path: str) -> Scenario:
+    hit = _PRELOADED.get(path)
+    try:
+        if hit is not None and hit[0] == _stamp(path):
+            return hit[1]
+    except OSError:
+        pass
+    return load_scenario(path)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -44,7 +73,7 @@ def agent_data(args: argparse.Namespace, agent_file: AgentFile | None) -> AgentD
         return agent_file
     if args.scenario is None or args.id is None:
         raise SwarmposeError("give --scenario FILE --id I, or --config AGENT_FILE (from `swarmpose scenario split`)")
-    return ScenarioAgent(load_scenario(args.scenario), args.id)
+    return ScenarioAgent(_scenario(args.scenario), args.id)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -29,6 +29,8 @@ import sys
 import traceback
 from typing import Any
 
+import numpy.ma  # noqa: F401  (numpy imports these on first use, np.unique and the faults' generator:
+import numpy.random  # noqa: F401  once here, not once in every child)
 import setproctitle
 
 import swarmpose.consensus.estimator  # noqa: F401  (the agent's estimator family, imported before the forks)
@@ -45,8 +47,11 @@ def _report(message: dict[str, Any]) -> None:
     sys.stdout.flush()
 
 
-def _run_child(args: list[str], log: str) -> None:
-    """In the forked child: signals back to their defaults, stdio to the log, run the agent, exit."""
+def _run_child(args: list[str], log: str, gate: tuple[int, int]) -> None:
+    """In the forked child: wait at the gate, signals back to their defaults, stdio to the log, run the
+    agent, exit."""
+    os.close(gate[1])
+    os.read(gate[0], 1)  # EOF once the zygote has forked the whole batch
     signal.set_wakeup_fd(-1)
     for sig in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
@@ -75,13 +80,13 @@ def _run_child(args: list[str], log: str) -> None:
         os._exit(code)
 
 
-def _fork(request: dict[str, Any]) -> int:
+def _fork(request: dict[str, Any], gate: tuple[int, int]) -> int:
     tasks = task_count()
     if tasks != 1:
         raise RuntimeError(f"zygote: {tasks} threads; forking is safe only with one")
     pid = os.fork()
     if pid == 0:
-        _run_child([str(a) for a in request["args"]], str(request["log"]))
+        _run_child([str(a) for a in request["args"]], str(request["log"]), gate)
     return pid
 
 
@@ -103,23 +108,40 @@ def serve() -> int:
     signal.set_wakeup_fd(wake_w)
     signal.signal(signal.SIGCHLD, lambda *_: None)  # a handler, so that the wake-up fd is written
     selector = selectors.DefaultSelector()
-    selector.register(sys.stdin, selectors.EVENT_READ)
+    selector.register(0, selectors.EVENT_READ)
     selector.register(wake_r, selectors.EVENT_READ)
     gc.freeze()  # the imported code is shared copy-on-write by every child: keep the collector off it
     _report({"ready": True, "tasks": task_count(), "pid": os.getpid()})
+    pending = b""  # stdin is read raw: a burst of requests must not wait in a buffer select() cannot see
     while True:
         for key, _ in selector.select():
             if key.fileobj == wake_r:
                 os.read(wake_r, 512)
                 _reap()
                 continue
-            line = sys.stdin.readline()
-            if not line:
+            chunk = os.read(0, 1 << 16)
+            if not chunk:
                 return 0
-            try:
-                _report({"pid": _fork(json.loads(line))})
-            except RuntimeError as exc:
-                _report({"error": str(exc)})
+            pending += chunk
+            lines = pending.split(b"\n")
+            pending = lines.pop()
+            _fork_batch([json.loads(line) for line in lines])
+
+
+def _fork_batch(requests: list[dict[str, Any]]) -> None:
+    """Fork every request of a batch, then let the children go together: a child that started at once
+    would compete for the CPU with the zygote's remaining forks (a batch of 50 took seconds).  The
+    scenario files the batch names are parsed first, once, for all of its agents."""
+    for path in {str(r["args"][k + 1]) for r in requests for k, a in enumerate(r["args"][:-1]) if a == "--scenario"}:
+        agent_main.preload_scenario(path)
+    gate = os.pipe()
+    for request in requests:
+        try:
+            _report({"pid": _fork(request, gate)})
+        except RuntimeError as exc:
+            _report({"error": str(exc)})
+    os.close(gate[1])
+    os.close(gate[0])
 
 
 def main() -> int:

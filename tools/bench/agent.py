@@ -256,9 +256,8 @@ def team(options: AgentBench, workdir: Path) -> dict[str, Any]:
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(options.lease_ms)])
         group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
-        for a in scenario.agents():
-            group.start(f"agent-{a}", ["agent", "--id", str(a), "--scenario", str(path), "--connect", endpoint,
-                                       "--namespace", namespace, *settings.argv()])
+        group.start_many([(f"agent-{a}", ["agent", "--id", str(a), "--scenario", str(path), "--connect", endpoint,
+                                           "--namespace", namespace, *settings.argv()]) for a in scenario.agents()])
         conf = zconfig.client_config([endpoint], lease_ms=options.lease_ms)
         with zconfig.open_session(conf, "bench agent") as session:
             _wait_running(group, session, prefix, options.team)

@@ -100,21 +100,33 @@ class ProcessGroup:
         """Start ``swarmpose ARGS --watch-parent`` as child ``name``; output to ``<log_dir>/<name>.log``.
 
         With ``zygote``, an ``agent`` is forked by the zygote and watches it instead."""
-        log = self.log_dir / f"{name}.log"
-        popen: subprocess.Popen | ForkedChild
-        if self.use_zygote and args and args[0] == "agent":
+        (child,) = self.start_many([(name, args)])
+        return child
+
+    def start_many(self, children: list[tuple[str, list[str]]]) -> list[Child]:
+        """:meth:`start` of each ``(name, args)``; the zygote's agents are forked in one batch."""
+        forked = [(n, a) for n, a in children if self.use_zygote and a and a[0] == "agent"]
+        popens: dict[str, subprocess.Popen | ForkedChild] = {}
+        if forked:
             if self.zygote is None:
                 self.zygote = Zygote(self.log_dir / "zygote.log")
-            popen = self.zygote.fork([*args[1:], "--watch-parent", str(self.zygote.pid)], log)
-        else:
-            with open(log, "ab") as out:
-                popen = subprocess.Popen(
-                    cli_command(*args, "--watch-parent", str(os.getpid())), stdin=subprocess.DEVNULL, stdout=out,
-                    stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
-                )
-        child = Child(name, list(args), popen, log)
-        self.children[name] = child
-        return child
+            watch = ["--watch-parent", str(self.zygote.pid)]
+            batch = self.zygote.fork_many([([*a[1:], *watch], self.log_dir / f"{n}.log") for n, a in forked])
+            popens.update(zip((n for n, _ in forked), batch, strict=True))
+        started = []
+        for name, args in children:
+            log = self.log_dir / f"{name}.log"
+            popen = popens.get(name)
+            if popen is None:
+                with open(log, "ab") as out:
+                    popen = subprocess.Popen(
+                        cli_command(*args, "--watch-parent", str(os.getpid())), stdin=subprocess.DEVNULL,
+                        stdout=out, stderr=subprocess.STDOUT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                    )
+            child = Child(name, list(args), popen, log)
+            self.children[name] = child
+            started.append(child)
+        return started
 
     def restart(self, name: str) -> Child:
         """Start child ``name`` again with the same arguments (after it was killed)."""

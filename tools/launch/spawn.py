@@ -100,9 +100,8 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
             group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
                   *settings.argv()]
-        for a in agents:
-            seed = ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else []
-            group.start(f"agent-{a}", ["agent", "--id", str(a), *common, *seed])
+        seeds = {a: ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else [] for a in agents}
+        group.start_many([(f"agent-{a}", ["agent", "--id", str(a), *common, *seeds[a]]) for a in agents])
         faults = FaultRunner(group, schedule)
 
         def abort() -> str | None:

@@ -132,22 +132,33 @@ class Zygote:
 
     def fork(self, args: list[str], log: Path) -> ForkedChild:
         """Fork one agent running ``swarmpose agent ARGS`` with its output appended to ``log``."""
+        (child,) = self.fork_many([(args, log)])
+        return child
+
+    def fork_many(self, requests: list[tuple[list[str], Path]]) -> list[ForkedChild]:
+        """Fork one agent per ``(args, log)``; every request is sent before the first answer is read,
+        so the zygote forks them back to back instead of waiting on this process between forks."""
         with self._lock:
             if not self.alive():
                 raise SwarmposeError(f"the agent zygote exited with code {self.popen.returncode}")
-            self._stdin.write((json.dumps({"args": args, "log": str(log)}) + "\n").encode())
+            self._stdin.write(b"".join((json.dumps({"args": args, "log": str(log)}) + "\n").encode()
+                                       for args, log in requests))
             self._stdin.flush()
-            try:
-                answer = self._forks.get(timeout=FORK_TIMEOUT_S)
-            except queue.Empty:
-                raise SwarmposeError(f"the agent zygote did not fork within {FORK_TIMEOUT_S:g} s") from None
-            if "error" in answer:
-                raise SwarmposeError(str(answer["error"]))
-            pid = int(answer["pid"])
-            child = ForkedChild(pid, self)
-            with self._table_lock:
-                self._children[pid] = child
-                code = self._early_exits.pop(pid, None)
+            return [self._answer() for _ in requests]
+
+    def _answer(self) -> ForkedChild:
+        """The next fork answer, as a tracked child (its exit may already have been reported)."""
+        try:
+            answer = self._forks.get(timeout=FORK_TIMEOUT_S)
+        except queue.Empty:
+            raise SwarmposeError(f"the agent zygote did not fork within {FORK_TIMEOUT_S:g} s") from None
+        if "error" in answer:
+            raise SwarmposeError(str(answer["error"]))
+        pid = int(answer["pid"])
+        child = ForkedChild(pid, self)
+        with self._table_lock:
+            self._children[pid] = child
+            code = self._early_exits.pop(pid, None)
         if code is not None:
             child._exited(code)
         return child
