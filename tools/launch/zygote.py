@@ -37,23 +37,29 @@ class ForkedChild:
         self.returncode: int | None = None
         self._zygote = zygote
         self._done = threading.Event()
+        self._fd_lock = threading.Lock()  # the pidfd is closed once the exit is known, never while in use
         try:
             self._pidfd: int | None = os.pidfd_open(pid)
         except ProcessLookupError:  # already gone and reaped: its exit report is on its way
             self._pidfd = None
 
     def _exited(self, code: int) -> None:
-        self.returncode = code
-        self._done.set()
+        with self._fd_lock:
+            self.returncode = code
+            self._done.set()
+            if self._pidfd is not None:
+                os.close(self._pidfd)
+                self._pidfd = None
 
     def _dead_without_report(self) -> bool:
         """The zygote is gone (no report will come) and the process has ended."""
         if self._zygote.alive():
             return False
-        if self._pidfd is None:
-            return True
-        readable, _, _ = select.select([self._pidfd], [], [], 0)
-        return bool(readable)
+        with self._fd_lock:
+            if self._pidfd is None:
+                return True
+            readable, _, _ = select.select([self._pidfd], [], [], 0)
+            return bool(readable)
 
     def poll(self) -> int | None:
         if not self._done.is_set() and self._dead_without_report():
@@ -72,12 +78,13 @@ class ForkedChild:
         return self.returncode
 
     def send_signal(self, sig: int) -> None:
-        if self._pidfd is None or self._done.is_set():
-            return
-        try:
-            signal.pidfd_send_signal(self._pidfd, sig)
-        except ProcessLookupError:
-            pass
+        with self._fd_lock:
+            if self._pidfd is None or self._done.is_set():
+                return
+            try:
+                signal.pidfd_send_signal(self._pidfd, sig)
+            except ProcessLookupError:
+                pass
 
     def terminate(self) -> None:
         self.send_signal(signal.SIGTERM)
