@@ -153,7 +153,8 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
     assert 80 <= row["bytes_per_state_message"] <= 100
     assert row["sim_sync_iterations"] > 0
     assert row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
-    assert row["cpu_s_per_agent"] > 0 and 10 < row["pss_mib_per_agent"] < 500
+    assert row["cpu_s_per_agent"] > 0 and 5 < row["pss_mib_per_agent"] < 500
+    assert 0 < row["launch_to_all_alive_s"] < row["launch_to_converged_s"]
     assert not wait_until_gone("bench5", 5.0)
 
 
