@@ -108,8 +108,8 @@ class ProcessGroup:
         forked = [(n, a) for n, a in children if self.use_zygote and a and a[0] == "agent"]
         popens: dict[str, subprocess.Popen | ForkedChild] = {}
         if forked:
-            if self.zygote is None:
-                self.zygote = Zygote(self.log_dir / "zygote.log")
+            self.prepare_zygote()
+            assert self.zygote is not None
             watch = ["--watch-parent", str(self.zygote.pid)]
             batch = self.zygote.fork_many([([*a[1:], *watch], self.log_dir / f"{n}.log") for n, a in forked])
             popens.update(zip((n for n, _ in forked), batch, strict=True))
@@ -127,6 +127,12 @@ class ProcessGroup:
             self.children[name] = child
             started.append(child)
         return started
+
+    def prepare_zygote(self) -> None:
+        """Start the zygote now (with ``zygote``), so that its imports overlap what the caller does
+        before its first agent (``spawn``: waiting for the router)."""
+        if self.use_zygote and self.zygote is None:
+            self.zygote = Zygote(self.log_dir / "zygote.log")
 
     def restart(self, name: str) -> Child:
         """Start child ``name`` again with the same arguments (after it was killed)."""

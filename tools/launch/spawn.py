@@ -97,6 +97,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         else:
             endpoint = f"tcp/127.0.0.1:{free_port()}"
             router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(settings.lease_ms)])
+            group.prepare_zygote()
             group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
                   *settings.argv()]

@@ -111,12 +111,20 @@ class Zygote:
         self._ready: queue.Queue[dict[str, Any]] = queue.Queue()
         self._reader = threading.Thread(target=self._read, name="zygote-reader", daemon=True)
         self._reader.start()
+        self._log = log
+        self.pid = self.popen.pid
+        self.tasks: int | None = None  # its thread count when it was ready to fork (1)
+
+    def _wait_ready(self) -> None:
+        """Wait for its imports (started early, they overlap the launcher's other work)."""
+        if self.tasks is not None:
+            return
         try:
             ready = self._ready.get(timeout=READY_TIMEOUT_S)
         except queue.Empty:
             self.stop()
-            raise SwarmposeError(f"the agent zygote did not start within {READY_TIMEOUT_S:g} s (see {log})") from None
-        self.pid = self.popen.pid
+            raise SwarmposeError(f"the agent zygote did not start within {READY_TIMEOUT_S:g} s "
+                                 f"(see {self._log})") from None
         self.tasks = int(ready["tasks"])
 
     def _read(self) -> None:
@@ -146,6 +154,7 @@ class Zygote:
         """Fork one agent per ``(args, log)``; every request is sent before the first answer is read,
         so the zygote forks them back to back instead of waiting on this process between forks."""
         with self._lock:
+            self._wait_ready()
             if not self.alive():
                 raise SwarmposeError(f"the agent zygote exited with code {self.popen.returncode}")
             self._stdin.write(b"".join((json.dumps({"args": args, "log": str(log)}) + "\n").encode()
