@@ -154,7 +154,7 @@ def test_bench_runtime_measures_a_converged_team(tmp_path):
     assert row["sim_sync_iterations"] > 0
     assert row["iteration_ratio"] == row["iterations_median"] / row["sim_sync_iterations"]
     assert row["cpu_s_per_agent"] > 0 and 5 < row["pss_mib_per_agent"] < 500
-    assert 0 < row["launch_to_all_alive_s"] < row["launch_to_converged_s"]
+    assert 0 < row["launch_to_all_alive_s"] < row["wall_s"]  # from spawn's start (the other times: the observer's)
     assert not wait_until_gone("bench5", 5.0)
 
 

@@ -118,7 +118,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         observing = time.monotonic() - launched
         result = observe(watch, dashboard=dashboard, abort=abort, on_tick=faults.tick, hold=faults.running)
         alive = result.report.get("first_all_alive_s")
-        # the observer's clock starts after the router and the agents were launched
+        # from spawn's start (router, zygote, agents); the report's other times count from the observer's
         result.report["launch_to_all_alive_s"] = None if alive is None else observing + alive
         result.report["logs"] = str(group.log_dir)
         result.report["faults_applied"] = faults.applied
