@@ -8,6 +8,7 @@ child, an exception — every child it started is stopped before it returns.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -36,6 +37,7 @@ class SpawnOptions:
     agent: AgentSettings = field(default_factory=AgentSettings)
     tol: float = 1e-6
     timeout_s: float = 60.0
+    zygote: bool = True  # fork the agents from a pre-imported launcher (ProcessGroup), not exec each one
 
 
 class TeamAborted(SwarmposeError):
@@ -90,18 +92,19 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
     if any(e.action.endswith("router") for e in schedule) and options.connect:
         raise SwarmposeError("a fault schedule that kills the router needs spawn's own router (no --connect)")
     settings = options.agent
-    with ProcessGroup(options.logs) as group:
+    launched = time.monotonic()
+    with ProcessGroup(options.logs, zygote=options.zygote) as group:
         if options.connect:
             endpoint = options.connect
         else:
             endpoint = f"tcp/127.0.0.1:{free_port()}"
             router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(settings.lease_ms)])
+            group.prepare_zygote()
             group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
                   *settings.argv()]
-        for a in agents:
-            seed = ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else []
-            group.start(f"agent-{a}", ["agent", "--id", str(a), *common, *seed])
+        seeds = {a: ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else [] for a in agents}
+        group.start_many([(f"agent-{a}", ["agent", "--id", str(a), *common, *seeds[a]]) for a in agents])
         faults = FaultRunner(group, schedule)
 
         def abort() -> str | None:
@@ -114,8 +117,12 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
+        observing = time.monotonic() - launched
         result = observe(watch, dashboard=dashboard, abort=abort, on_tick=[faults.tick, *on_tick],
                          hold=faults.running)
+        alive = result.report.get("first_all_alive_s")
+        # from spawn's start (router, zygote, agents); the report's other times count from the observer's
+        result.report["launch_to_all_alive_s"] = None if alive is None else observing + alive
         result.report["logs"] = str(group.log_dir)
         result.report["faults_applied"] = faults.applied
         if before_stop is not None:
