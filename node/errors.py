@@ -6,7 +6,9 @@ prints its message on one line and exits non-zero, without a traceback.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
+from typing import Any
 
 
 class SwarmposeError(Exception):
@@ -22,6 +24,10 @@ class InputError(SwarmposeError):
         self.what = what
         where = f"{self.path}:{line}" if line is not None else self.path
         super().__init__(f"{where}: {what}")
+
+
+class NotJSONError(InputError):
+    """A file that is not JSON text at all (where that is a way of telling file kinds apart)."""
 
 
 class GeometryError(SwarmposeError):
@@ -56,3 +62,47 @@ def read_text(path: str | Path, named: str) -> str:
         raise SwarmposeError(f"{named} {path}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise SwarmposeError(f"{named} {path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
+
+
+def shown(value: object, limit: int = 60) -> str:
+    """A value read from a file, for a message: its ``repr`` cut to ``limit`` characters (a file's value
+    may be megabytes long, an integer too long for ``repr``, a list nested too deep for it)."""
+    if isinstance(value, int) and value.bit_length() > 4 * limit:
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):
+        return f"a {type(value).__name__}"
+    return text if len(text) <= limit else f"{text[:limit - 3]}..."
+
+
+class _DuplicateKey(ValueError):
+    """A key written twice in one JSON object."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """An object's members, refusing a key written twice (``json`` would keep the last one silently)."""
+    doc: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in doc:
+            raise _DuplicateKey(f"key {key!r} appears twice in one object")
+        doc[key] = value
+    return doc
+
+
+def parse_json(text: str, path: str) -> Any:
+    """The JSON document of a file the user named (NaN and Infinity read as Python reads them), or a
+    one-line :class:`InputError` naming the file: :class:`NotJSONError` (with the line) for a syntax
+    error or nesting deeper than the interpreter's recursion limit, and :class:`InputError` for a key
+    given twice in one object (``json.loads`` would silently keep the last value) and for a number of
+    more digits than Python converts (a ``ValueError`` that is not a syntax error)."""
+    try:
+        return json.loads(text, object_pairs_hook=_unique_keys)
+    except json.JSONDecodeError as exc:
+        raise NotJSONError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    except RecursionError:
+        raise NotJSONError(path, None, "not valid JSON: nested too deeply") from None
+    except _DuplicateKey as exc:
+        raise InputError(path, None, f"not valid JSON: {exc}") from None
+    except ValueError:
+        raise InputError(path, None, "not valid JSON: a number has more digits than can be converted") from None

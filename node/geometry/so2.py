@@ -52,8 +52,9 @@ def check_rotation(R: np.ndarray, what: str = "matrix", tol: float = 1e-6) -> np
         raise GeometryError(f"{what} has shape {R.shape}, expected (..., 2, 2)")
     if not np.all(np.isfinite(R)):
         raise GeometryError(f"{what} has a non-finite entry")
-    orth = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(2)).max(axis=(-1, -2))
-    err = np.maximum(orth, np.abs(np.linalg.det(R) - 1.0))
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near the float limit: an infinite error
+        orth = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(2)).max(axis=(-1, -2))
+        err = np.maximum(orth, np.abs(np.linalg.det(R) - 1.0))
     if np.any(err > tol):
         raise GeometryError(f"{what} is not a rotation (orthonormality/det error {float(np.max(err)):.3g})")
     return R

@@ -84,17 +84,37 @@ def angle(R: np.ndarray) -> np.ndarray:
     return np.linalg.norm(log(R), axis=-1)
 
 
+def _quaternion_norms(q: np.ndarray) -> np.ndarray:
+    """``‖q‖`` of ``(..., 4)`` quaternions; infinite where it overflows (entries near the float limit)."""
+    with np.errstate(over="ignore"):
+        return np.linalg.norm(q, axis=-1)
+
+
+def quaternion_problem(q: np.ndarray) -> tuple[int, str] | None:
+    """The first of ``(m, 4)`` finite quaternions that cannot be normalised, and why (for a reader's
+    message naming its line), or None."""
+    norms = _quaternion_norms(np.asarray(q, dtype=np.float64))
+    bad = np.flatnonzero(~(norms >= MIN_QUATERNION_NORM) | ~np.isfinite(norms))
+    if not bad.size:
+        return None
+    k = int(bad[0])
+    return k, "has (near) zero norm" if norms[k] < MIN_QUATERNION_NORM else "is too large to normalise"
+
+
 def from_quaternion(q: np.ndarray) -> np.ndarray:
     """Rotation matrices from quaternions in g2o order ``(qx, qy, qz, qw)``, normalised first.
 
-    Raises :class:`GeometryError` for a quaternion of (near) zero norm or non-finite entries.
+    Raises :class:`GeometryError` for a quaternion of (near) zero norm, of a norm beyond the floats,
+    or of non-finite entries.
     """
     q = np.asarray(q, dtype=np.float64)
-    norms = np.linalg.norm(q, axis=-1)
+    norms = _quaternion_norms(q)
     if not np.all(np.isfinite(q)):
         raise GeometryError("quaternion has a non-finite entry")
     if np.any(norms < MIN_QUATERNION_NORM):
         raise GeometryError(f"quaternion norm {float(np.min(norms)):.3g} is too close to zero to normalise")
+    if not np.all(np.isfinite(norms)):
+        raise GeometryError("quaternion is too large to normalise (its norm overflows)")
     q = q / norms[..., None]
     return _batched(lambda f: Rotation.from_quat(f).as_matrix(), q, 1)
 
@@ -137,8 +157,9 @@ def project(M: np.ndarray) -> np.ndarray:
 def rotation_error(R: np.ndarray) -> np.ndarray:
     """How far each matrix is from SO(3): ``max(‖RᵀR − I‖_max, |det R − 1|)``."""
     R = np.asarray(R, dtype=np.float64)
-    orth = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
-    return np.maximum(orth, np.abs(np.linalg.det(R) - 1.0))
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near the float limit: an infinite error
+        orth = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max(axis=(-1, -2))
+        return np.maximum(orth, np.abs(np.linalg.det(R) - 1.0))
 
 
 def check_rotation(R: np.ndarray, what: str = "matrix", tol: float = 1e-6) -> np.ndarray:

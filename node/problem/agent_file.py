@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
-from swarmpose.errors import InputError, SwarmposeError, read_text
+from swarmpose.errors import InputError, NotJSONError, SwarmposeError, parse_json, read_text, shown
 from swarmpose.geometry import rotation
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.local import LocalProblem, local_problem
@@ -106,19 +106,25 @@ class Trajectory:
 
     def local_graph(self, agent: int) -> LocalGraph:
         """The agent's :class:`LocalGraph`, exactly as :func:`~swarmpose.problem.local_graph.local_graph`
-        builds it from the whole scenario (same measurements in the same order)."""
+        builds it from the whole scenario (same measurements in the same order).
+
+        Its graph's vertices are only the poses the file knows (own and foreign, in id order), so the
+        arrays have their size whatever the ids are."""
         from swarmpose.problem.graph import PoseGraph
         from swarmpose.problem.local_graph import build_local_graph
 
-        n = int(max(self.poses.max(initial=-1), self.foreign.max(initial=-1))) + 1
+        ids = np.union1d(self.poses, self.foreign)
+        n = ids.size
+        own, foreign = np.searchsorted(ids, self.poses), np.searchsorted(ids, self.foreign)
         owner = np.full(n, -1, dtype=np.int64)
-        owner[self.poses] = agent
-        owner[self.foreign] = self.foreign_owner
+        owner[own] = agent
+        owner[foreign] = self.foreign_owner
         d = self.dimension
         initial_t, initial_R = np.zeros((n, d)), np.broadcast_to(np.eye(d), (n, d, d)).copy()
-        initial_t[self.poses], initial_R[self.poses] = self.initial_t, rotation.exp(self.initial_x)
-        graph = PoseGraph(dimension=d, n=n, i=self.i, j=self.j, t=self.t, R=self.R, kappa=self.kappa, tau=self.tau)
-        return build_local_graph(graph, owner, agent, initial_t, initial_R)
+        initial_t[own], initial_R[own] = self.initial_t, rotation.exp(self.initial_x)
+        graph = PoseGraph(dimension=d, n=n, i=np.searchsorted(ids, self.i), j=np.searchsorted(ids, self.j), t=self.t,
+                          R=self.R, kappa=self.kappa, tau=self.tau)
+        return build_local_graph(graph, owner, agent, initial_t, initial_R, ids=ids)
 
 
 @dataclass(frozen=True)
@@ -141,7 +147,10 @@ class AgentFile:
         if self.trajectory is None:
             raise SwarmposeError(f"{self.path}: has no gauss-newton section (\"trajectory\"); write it again with "
                                  f"`swarmpose scenario split`")
-        return self.trajectory.local_graph(self.agent)
+        try:
+            return self.trajectory.local_graph(self.agent)
+        except SwarmposeError as exc:  # e.g. poses joined to no other agent's: name the file that says so
+            raise SwarmposeError(f"{self.path}: {exc}") from None
 
     def team(self) -> list[int]:
         if self.trajectory is None:
@@ -199,10 +208,9 @@ def save_agent_file(scenario: Scenario, agent: int, path: str | Path) -> None:
 
 def _read_json(path: str) -> Any:
     """The parsed JSON of ``path``, or None if it is not JSON (then it is a Zenoh JSON5 file)."""
-    text = read_text(path, "--config")
     try:
-        return json.loads(text)
-    except json.JSONDecodeError:
+        return parse_json(read_text(path, "--config"), path)
+    except NotJSONError:
         return None
 
 
@@ -295,7 +303,7 @@ def agent_file_from_dict(doc: Any, path: str) -> AgentFile:
     if not isinstance(doc, dict):
         raise f.fail("document", "expected a JSON object")
     if doc.get("format") != FORMAT:
-        raise f.fail("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
+        raise f.fail("format", f"expected {FORMAT!r}, got {shown(doc.get('format'))}")
     agent = f.integer(doc.get("id"), "id", 0)
     d = f.integer(doc.get("dimension"), "dimension", 2, 3)
     name = f.string(doc, "scenario")

@@ -6,8 +6,10 @@ from typing import Any
 
 import numpy as np
 
-from swarmpose.errors import GeometryError, InputError
+from swarmpose.errors import GeometryError, InputError, shown
 from swarmpose.geometry import rotation
+
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1
 
 
 class Fields:
@@ -22,6 +24,8 @@ class Fields:
     def integer(self, value: Any, where: str, low: int | None = None, high: int | None = None) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(where, f"expected an integer, got {type(value).__name__}")
+        if not INT64_MIN <= value <= INT64_MAX:  # ids and counts go into int64 arrays
+            raise self.fail(where, f"{shown(value)} is out of range (a 64-bit integer)")
         if (low is not None and value < low) or (high is not None and value > high):
             if low is not None and high is not None:
                 allowed = f"[{low}, {high}]"
@@ -35,6 +39,8 @@ class Fields:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
             raise self.fail(where, f"expected numbers of shape {shape}") from None
+        except OverflowError:
+            raise self.fail(where, "has an integer too large for a float") from None
         if arr.shape != shape:
             raise self.fail(where, f"has shape {arr.shape}, expected {shape}")
         if not np.all(np.isfinite(arr)):

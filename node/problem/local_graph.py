@@ -119,9 +119,11 @@ def owners(scenario: Scenario) -> np.ndarray:
 
 
 def build_local_graph(graph: PoseGraph, owner: np.ndarray, agent: int, initial_t: np.ndarray,
-                      initial_R: np.ndarray) -> LocalGraph:
+                      initial_R: np.ndarray, ids: np.ndarray | None = None) -> LocalGraph:
     """Agent ``agent``'s :class:`LocalGraph` from the measurements, the owner of every pose and the
-    initial estimate of every pose (only the agent's own rows are kept).
+    initial estimate of every pose (only the agent's own rows are kept).  ``ids`` are the global pose
+    ids of the graph's vertices, increasing (default: the vertex numbers; a per-agent file numbers
+    only the poses it knows).
 
     Raises :class:`SwarmposeError` when the agent owns no pose, or when a group of its poses is
     joined to no foreign pose (its block system would be singular).
@@ -146,10 +148,11 @@ def build_local_graph(graph: PoseGraph, owner: np.ndarray, agent: int, initial_t
     own_end = np.where(mine[gi], gi, gj)[cross]
     other_end = np.where(mine[gi], gj, gi)[cross]
     peer = owner[other_end]
-    receives = {int(a): np.unique(other_end[peer == a]) for a in np.unique(peer)}
-    sends = {int(a): np.unique(own_end[peer == a]) for a in np.unique(peer)}
-    result = LocalGraph(agent=int(agent), poses=poses, foreign=foreign, graph=local,
-                        anchored=poses == ANCHOR_POSE, initial_t=np.array(initial_t[poses], dtype=np.float64),
+    gid = np.arange(graph.n) if ids is None else np.asarray(ids, dtype=np.int64)
+    receives = {int(a): gid[np.unique(other_end[peer == a])] for a in np.unique(peer)}
+    sends = {int(a): gid[np.unique(own_end[peer == a])] for a in np.unique(peer)}
+    result = LocalGraph(agent=int(agent), poses=gid[poses], foreign=gid[foreign], graph=local,
+                        anchored=gid[poses] == ANCHOR_POSE, initial_t=np.array(initial_t[poses], dtype=np.float64),
                         initial_R=np.array(initial_R[poses], dtype=np.float64), receives=receives, sends=sends)
     _check_constrained(result)
     return result

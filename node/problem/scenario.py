@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.errors import InputError, SwarmposeError, parse_json, shown
 from swarmpose.geometry import rotation
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.graph import PoseGraph, check_connected
@@ -117,11 +117,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InputError(path, None, f"cannot read: {exc.strerror}") from None
     except UnicodeDecodeError:
         raise InputError(path, None, "not a text file") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
-    return scenario_from_dict(doc, path)
+    return scenario_from_dict(parse_json(text, path), path)
 
 
 def _edges(f: Fields, doc: dict[str, Any], n: int) -> np.ndarray:
@@ -178,8 +174,9 @@ def _measurements(f: Fields, doc: dict[str, Any], n: int, d: int,
 def _initial(f: Fields, doc: dict[str, Any], n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
     """``initial``: every pose's start ``t`` and rotation vector ``x``."""
     rd = rotation.rotation_dim(d)
+    entries = f.listing(doc, "initial", n)  # its length first: n may be anything
     it, ix = np.zeros((n, d)), np.zeros((n, rd))
-    for k, entry in enumerate(f.listing(doc, "initial", n)):
+    for k, entry in enumerate(entries):
         if not isinstance(entry, dict):
             raise f.fail(f"initial[{k}]", "expected an object")
         it[k] = f.array(entry.get("t"), f"initial[{k}].t", (d,))
@@ -191,8 +188,9 @@ def _truth(f: Fields, doc: dict[str, Any], n: int, d: int) -> tuple[np.ndarray |
     """``truth``: every pose's true ``(t, R)``, or None."""
     if doc.get("truth") is None:
         return None, None
+    entries = f.listing(doc, "truth", n)
     truth_t, truth_R = np.zeros((n, d)), np.zeros((n, d, d))
-    for k, entry in enumerate(f.listing(doc, "truth", n)):
+    for k, entry in enumerate(entries):
         if not isinstance(entry, dict):
             raise f.fail(f"truth[{k}]", "expected an object")
         truth_t[k] = f.array(entry.get("t"), f"truth[{k}].t", (d,))
@@ -206,7 +204,7 @@ def scenario_from_dict(doc: Any, path: str = "<scenario>") -> Scenario:
     if not isinstance(doc, dict):
         raise f.fail("document", "expected a JSON object")
     if doc.get("format") != FORMAT:
-        raise f.fail("format", f"expected {FORMAT!r}, got {doc.get('format')!r}")
+        raise f.fail("format", f"expected {FORMAT!r}, got {shown(doc.get('format'))}")
     d = f.integer(doc.get("dimension"), "dimension", 2, 3)
     n = f.integer(doc.get("poses"), "poses", 1)
     name = f.string(doc, "name")

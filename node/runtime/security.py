@@ -28,12 +28,11 @@ with ``default_permission: deny``:
 from __future__ import annotations
 
 import argparse
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarmpose.errors import SwarmposeError, read_text
+from swarmpose.errors import SwarmposeError, parse_json, read_text
 
 ACL_FORMAT = "swarmpose-acl/1"
 
@@ -98,21 +97,13 @@ def check_user(user: str, where: str) -> str:
     return user
 
 
-def _read_roles(path: str) -> Any:
-    text = read_text(path, "--acl")
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise SwarmposeError(f"{path}:{exc.lineno}: not valid JSON: {exc.msg}") from None
-
-
 def _is_agent_id(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def load_roles(path: str) -> Roles:
     """Read a ``swarmpose-acl/1`` roles file (JSON), written by ``deploy plan`` or by hand."""
-    doc = _read_roles(path)
+    doc = parse_json(read_text(path, "--acl"), path)
     if not isinstance(doc, dict) or doc.get("format") != ACL_FORMAT:
         raise SwarmposeError(f"{path}: format: expected {ACL_FORMAT!r}")
     namespace = doc.get("namespace", "default")

@@ -34,13 +34,14 @@ Validation names the file and the field; every agent of the scenario must be on 
 from __future__ import annotations
 
 import ipaddress
+import sys
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from swarmpose.consensus.options import MODES
-from swarmpose.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError, shown
 from swarmpose.families import FAMILIES
 from swarmpose.gauss_newton.options import METHODS
 
@@ -127,7 +128,7 @@ class _Doc:
 
     def integer(self, value: Any, where: str, low: int, high: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            raise self.fail(where, f"expected an integer in [{low}, {high}], got {value!r}")
+            raise self.fail(where, f"expected an integer in [{low}, {high}], got {shown(value)}")
         return value
 
 
@@ -153,6 +154,10 @@ def _read(path: str) -> dict[str, Any]:
         raise SwarmposeError(f"{path}: cannot read: {getattr(exc, 'strerror', None) or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SwarmposeError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise SwarmposeError(f"{path}: not valid TOML: nested too deeply") from None
+    except ValueError:  # not a syntax error: tomllib's int() of more digits than Python converts
+        raise SwarmposeError(f"{path}: not valid TOML: a number has more digits than can be converted") from None
 
 
 def _security(doc: _Doc, raw: dict[str, Any]) -> SecuritySpec:
@@ -175,8 +180,8 @@ def _agent(doc: _Doc, raw: dict[str, Any]) -> tuple[str, str, str, float]:
     if method not in METHODS:
         raise doc.fail("agent.gn_method", f"{method!r} is not one of {list(METHODS)}")
     rate = agent.get("rate", 100.0)
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or rate < 0:
-        raise doc.fail("agent.rate", f"expected a number ≥ 0 (Hz; 0 = as fast as possible), got {rate!r}")
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 0 <= rate <= sys.float_info.max:
+        raise doc.fail("agent.rate", f"expected a number ≥ 0 (Hz; 0 = as fast as possible), got {shown(rate)}")
     return estimator, mode, method, float(rate)
 
 
@@ -208,7 +213,7 @@ def _host(doc: _Doc, entry: Any, where: str, hosts: list[Host], where_is: dict[i
     links = entry.get("links")
     if links is None:
         links = [h.name for h in hosts]
-    elif not isinstance(links, list):
+    elif not isinstance(links, list) or not all(isinstance(link, str) for link in links):
         raise doc.fail(f"{where}.links", "expected a list of host names")
     return Host(name=name, address=address, listen=listen, agents=sorted(agents), links=list(links))
 
@@ -262,8 +267,9 @@ def load_inventory(path: str | Path, scenario_agents: list[int]) -> Inventory:
     observer = doc.table(raw.get("observer", {}), "observer")
     doc.known(observer, "observer", {"router"})
     observer_router = observer.get("router")
-    if observer_router is not None and observer_router not in {h.name for h in hosts}:
-        raise doc.fail("observer.router", f"{observer_router!r} is not a host of the inventory")
+    if observer_router is not None and (not isinstance(observer_router, str)
+                                        or observer_router not in {h.name for h in hosts}):
+        raise doc.fail("observer.router", f"{shown(observer_router)} is not a host of the inventory")
     _check_security(doc, security, hosts)
     return Inventory(path=path, namespace=namespace, port=port, install_dir=install_dir.rstrip("/") or "/",
                      swarmpose=swarmpose, security=security, mode=mode, rate=rate, hosts=hosts,

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmpose.errors import GeometryError, InputError
+from swarmpose.errors import InputError
 from swarmpose.geometry import so2, so3
 from swarmpose.problem.graph import PoseGraph, isotropic_information
 from swarmpose.tools.formats import information
@@ -62,7 +62,8 @@ def _field(tag: str, index: int) -> str:
 
 
 def _integer_ids(path: str, linenos: list[int], values: np.ndarray, tag: str, what: str) -> np.ndarray:
-    ids = values.astype(np.int64)
+    with np.errstate(invalid="ignore"):  # beyond int64 the cast is garbage, and differs from the value
+        ids = values.astype(np.int64)
     bad = (ids != values) | (values < 0)
     if bad.any():
         bad = bad.reshape(len(values), -1)
@@ -156,12 +157,12 @@ def _vertex_ids(path: str, vertices: _Tagged, values: np.ndarray, tag: str, etag
 
 
 def _rotations(path: str, linenos: list[int], quaternions: np.ndarray, tag: str) -> np.ndarray:
-    """Rotations of g2o quaternions; a (near) zero one names its line."""
-    try:
-        return so3.from_quaternion(quaternions)
-    except GeometryError:
-        k = int(np.flatnonzero(np.linalg.norm(quaternions, axis=1) < so3.MIN_QUATERNION_NORM)[0])
-        raise InputError(path, linenos[k], f"{tag} quaternion has (near) zero norm") from None
+    """Rotations of g2o quaternions; one that cannot be normalised names its line."""
+    problem = so3.quaternion_problem(quaternions)
+    if problem is not None:
+        k, what = problem
+        raise InputError(path, linenos[k], f"{tag} quaternion {what}")
+    return so3.from_quaternion(quaternions)
 
 
 @dataclass(frozen=True)
@@ -181,7 +182,14 @@ def _edges(path: str, edges: _Tagged, values: np.ndarray, tag: Tag) -> _Edges:
         return _Edges(values[:, 2:5], R, information.from_upper(values[:, 9:30], 6), values[:, 5:9].copy())
     if tag.name == "EDGE3":
         R = so3.from_roll_pitch_yaw(values[:, 5:8])
-        return _Edges(values[:, 2:5], R, information.from_toro3(values[:, 8:29]), None)
+        with np.errstate(over="ignore"):  # checked below
+            info = information.from_toro3(values[:, 8:29])
+        overflow = ~np.isfinite(info).reshape(len(info), -1).all(axis=1)
+        if overflow.any():
+            k = int(np.flatnonzero(overflow)[0])
+            raise InputError(path, edges.linenos[k], "EDGE3 rotation information is too large to scale from Euler "
+                                                     "angles (×2, ×4) to g2o's quaternion order")
+        return _Edges(values[:, 2:5], R, info, None)
     flat = values[:, 5:11]  # EDGE_SE2 or EDGE2
     info = information.from_toro2(flat) if tag.family == TORO else information.from_upper(flat, 3)
     return _Edges(values[:, 2:4], so2.exp(values[:, 4]), info, values[:, 4].copy())
@@ -205,11 +213,13 @@ def _fixed(path: str, fixed_lines: list[tuple[int, list[str]]], index: dict[int,
     fixed: list[int] = []
     for lineno, tokens in fixed_lines:
         for token in tokens:
-            if not token.isdigit():
+            if not (token.isascii() and token.isdigit()):  # str.isdigit() also holds for '²', which int() refuses
                 raise InputError(path, lineno, f"FIX vertex id is not a non-negative integer: {token!r}")
-            if int(token) not in index:
-                raise InputError(path, lineno, f"FIX refers to unknown vertex {token}")
-            fixed.append(index[int(token)])
+            vertex = int(token) if len(token) <= 20 else -1  # longer: no int64 id, and int() may refuse it
+            if vertex not in index:
+                shown = token if len(token) <= 20 else f"{token[:20]}... ({len(token)} digits)"
+                raise InputError(path, lineno, f"FIX refers to unknown vertex {shown}")
+            fixed.append(index[vertex])
     return tuple(sorted(set(fixed)))
 
 

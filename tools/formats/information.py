@@ -61,10 +61,11 @@ def _trace_of_inverse(blocks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``tr(B⁻¹)`` of every block (NaN where singular) and which are singular: an eigenvalue
     within ``size·eps·max|λ|`` of zero (numpy's rank tolerance)."""
     magnitudes = np.abs(np.linalg.eigvalsh(blocks))
-    singular = magnitudes.min(axis=1) <= magnitudes.max(axis=1) * blocks.shape[-1] * np.finfo(np.float64).eps
-    trace = np.full(len(blocks), np.nan)
-    if (~singular).any():
-        trace[~singular] = np.trace(np.linalg.inv(blocks[~singular]), axis1=1, axis2=2)
+    with np.errstate(over="ignore", invalid="ignore"):  # entries near the float limit: singular, or no weight
+        singular = magnitudes.min(axis=1) <= magnitudes.max(axis=1) * blocks.shape[-1] * np.finfo(np.float64).eps
+        trace = np.full(len(blocks), np.nan)
+        if (~singular).any():
+            trace[~singular] = np.trace(np.linalg.inv(blocks[~singular]), axis1=1, axis2=2)
     return trace, singular
 
 

@@ -78,9 +78,10 @@ def _number(path: str, lineno: int, kind: str, index: int, token: str) -> float:
 
 def _tum(path: str, linenos: list[int], values: np.ndarray) -> Trajectory:
     quaternions = values[:, 4:8]
-    small = np.linalg.norm(quaternions, axis=1) < so3.MIN_QUATERNION_NORM
-    if small.any():
-        raise InputError(path, linenos[int(np.flatnonzero(small)[0])], "TUM quaternion has (near) zero norm")
+    problem = so3.quaternion_problem(quaternions)
+    if problem is not None:
+        k, what = problem
+        raise InputError(path, linenos[k], f"TUM quaternion {what}")
     return Trajectory(values[:, 0].copy(), values[:, 1:4].copy(), so3.from_quaternion(quaternions))
 
 

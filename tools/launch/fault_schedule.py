@@ -11,12 +11,12 @@ means the same thing however long start-up takes.  Actions:
 
 from __future__ import annotations
 
-import json
 import signal
+import sys
 from dataclasses import dataclass
-from pathlib import Path
 
-from swarmpose.errors import InputError
+from swarmpose.errors import InputError, parse_json, shown
+from swarmpose.tools.formats.text import read_text
 
 AGENT_ACTIONS = {"kill": signal.SIGKILL, "term": signal.SIGTERM, "stop": signal.SIGSTOP, "cont": signal.SIGCONT}
 ACTIONS = (*AGENT_ACTIONS, "restart", "kill-router", "restart-router")
@@ -35,31 +35,29 @@ class FaultEvent:
         return "router" if self.agent is None else f"agent-{self.agent}"
 
 
+def _event(path: str, where: str, item: object, agents: list[int]) -> FaultEvent:
+    """One event of the schedule, validated: finite ``at`` ≥ 0, a known action, an agent of the
+    scenario (an integer) for the agent actions and none for the router's."""
+    if not isinstance(item, dict):
+        raise InputError(path, None, f"{where}: expected an object")
+    at, action, agent = item.get("at"), item.get("action"), item.get("agent")
+    if isinstance(at, bool) or not isinstance(at, (int, float)) or not 0 <= at <= sys.float_info.max:
+        raise InputError(path, None, f"{where}.at: expected seconds ≥ 0, got {shown(at)}")
+    if not isinstance(action, str) or action not in ACTIONS:
+        raise InputError(path, None, f"{where}.action: {shown(action)} is not one of {', '.join(ACTIONS)}")
+    if action in ("kill-router", "restart-router"):
+        if agent is not None:
+            raise InputError(path, None, f"{where}: {action} takes no agent")
+    elif isinstance(agent, bool) or not isinstance(agent, int) or agent not in agents:
+        raise InputError(path, None, f"{where}.agent: {shown(agent)} is not an agent of the scenario")
+    return FaultEvent(float(at), action, agent)
+
+
 def load_schedule(path: str, agents: list[int]) -> list[FaultEvent]:
     """Read and validate a schedule; events sorted by time."""
-    try:
-        doc = json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise InputError(path, None, f"cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(path, exc.lineno, f"not valid JSON: {exc.msg}") from None
+    doc = parse_json(read_text(path), path)
     items = doc.get("faults") if isinstance(doc, dict) else doc
     if not isinstance(items, list):
         raise InputError(path, None, 'expected a list of events or {"faults": [...]}')
-    events = []
-    for k, item in enumerate(items):
-        where = f"faults[{k}]"
-        if not isinstance(item, dict):
-            raise InputError(path, None, f"{where}: expected an object")
-        at, action, agent = item.get("at"), item.get("action"), item.get("agent")
-        if isinstance(at, bool) or not isinstance(at, (int, float)) or at < 0:
-            raise InputError(path, None, f"{where}.at: expected seconds ≥ 0, got {at!r}")
-        if action not in ACTIONS:
-            raise InputError(path, None, f"{where}.action: {action!r} is not one of {', '.join(ACTIONS)}")
-        if action in ("kill-router", "restart-router"):
-            if agent is not None:
-                raise InputError(path, None, f"{where}: {action} takes no agent")
-        elif agent not in agents:
-            raise InputError(path, None, f"{where}.agent: {agent!r} is not an agent of the scenario")
-        events.append(FaultEvent(float(at), action, agent))
+    events = [_event(path, f"faults[{k}]", item, agents) for k, item in enumerate(items)]
     return sorted(events, key=lambda e: e.at)

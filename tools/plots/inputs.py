@@ -13,7 +13,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmpose.errors import GeometryError, InputError, read_text
+from swarmpose.errors import GeometryError, InputError, parse_json, read_text
 from swarmpose.geometry import rotation, so3
 from swarmpose.problem.fields import Fields
 from swarmpose.problem.scenario import load_scenario
@@ -71,16 +70,18 @@ class Picture:
 
 def read_json(path: str | Path, named: str) -> Any:
     """A JSON document the user named; NaN and Infinity are read as Python reads them."""
-    text = read_text(path, named)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(str(path), exc.lineno, f"not valid JSON: {exc.msg}") from None
+    return parse_json(read_text(path, named), str(path))
 
 
 def _number(value: Any) -> float:
-    """A JSON number, or NaN for null (a log10 of zero the observer wrote as NaN reads back as a float)."""
-    return math.nan if value is None or isinstance(value, bool) or not isinstance(value, int | float) else float(value)
+    """A JSON number (an integer beyond the floats: infinite), or NaN for null (a log10 of zero the
+    observer wrote as NaN reads back as a float) and for what is not a number."""
+    if value is None or isinstance(value, bool) or not isinstance(value, int | float):
+        return math.nan
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def _id(f: Fields, entry: dict[str, Any], where: str) -> int:
@@ -153,7 +154,7 @@ def report_poses(f: Fields, doc: dict[str, Any]) -> Poses:
 
 def _events(f: Fields, doc: dict[str, Any]) -> tuple[tuple[float, str, int], ...]:
     events = []
-    for k, e in enumerate(doc.get("events") or []):
+    for k, e in enumerate(f.listing({"events": doc.get("events") or []}, "events")):
         e = f.mapping(e, f"events[{k}]")
         events.append((_number(e.get("t")), str(e.get("event")), f.integer(e.get("agent"), f"events[{k}].agent", 0)))
     return tuple(events)
@@ -181,8 +182,9 @@ def _observed_curve(f: Fields, doc: dict[str, Any], ylabel: str) -> Curve:
 def _simulated_curve(f: Fields, doc: dict[str, Any], history: dict[str, Any], ylabel: str) -> Curve:
     """A simulation's history: {iteration, log10_distance} or {rounds | steps, cost} with ``cost_centralized``."""
     if "log10_distance" in history:
-        x = f.array(history.get("iteration"), "history.iteration", (len(history["log10_distance"]),))
-        y = np.array([_number(v) for v in history["log10_distance"]])
+        distances = f.listing(history, "log10_distance", where="history.log10_distance")
+        x = f.array(history.get("iteration"), "history.iteration", (len(distances),))
+        y = np.array([_number(v) for v in distances])
         return Curve(x=x, y=y, xlabel="iteration", ylabel=ylabel)
     steps = "rounds" if "rounds" in history else "steps"
     cost = np.array([_number(v) for v in f.listing(history, "cost", where="history.cost")])
@@ -280,13 +282,14 @@ def _trajectory_truth(path: str) -> Poses:
                 raise InputError(path, linenos[k], str(exc)) from None
         return Poses(ids=np.arange(len(rows)), t=M[:, :, 3].copy(), R=M[:, :, :3].copy())
     ids = rows[:, 0]
-    bad = np.flatnonzero((ids != np.round(ids)) | (ids < 0))
+    bad = np.flatnonzero((ids != np.round(ids)) | (ids < 0) | (ids >= 2.0**63))  # ids go into int64
     if bad.size:
         raise InputError(path, linenos[bad[0]], f"TUM first field is the pose id, a non-negative integer; got "
                                                 f"{ids[bad[0]]:g}")
-    small = np.flatnonzero(np.linalg.norm(rows[:, 4:8], axis=1) < so3.MIN_QUATERNION_NORM)
-    if small.size:
-        raise InputError(path, linenos[small[0]], "quaternion has (near) zero norm")
+    problem = so3.quaternion_problem(rows[:, 4:8])
+    if problem is not None:
+        k, what = problem
+        raise InputError(path, linenos[k], f"quaternion {what}")
     return Poses(ids=ids.astype(np.int64), t=rows[:, 1:4].copy(), R=so3.from_quaternion(rows[:, 4:8]))
 
 
