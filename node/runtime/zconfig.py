@@ -13,13 +13,15 @@ checked before Zenoh sees it, so a typo is a one-line error, not a connect timeo
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
 import zenoh
 
-from swarmpose.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError, read_text
 from swarmpose.runtime.security import Security, team_policy
+from swarmpose.runtime.zerrors import zenoh_errors, zenoh_message
 
 DEFAULT_LEASE_MS = 1000
 DEFAULT_CONNECT_TIMEOUT_MS = 10000
@@ -38,20 +40,47 @@ def namespace_prefix(namespace: str) -> str:
     return f"swarmpose/{namespace}"
 
 
+# Zenoh's JSON5 parser recurses once a level and overflows its stack (a segmentation fault) on
+# nesting far deeper than this; a configuration has about five levels.
+MAX_NESTING = 100
+_NESTING_TOKENS = re.compile(r""""(?:[^"\\]|\\.)*"|'(?:[^'\\]|\\.)*'|//[^\n]*|/\*.*?\*/|[\[\]{}]""", re.DOTALL)
+
+
+def _nesting(text: str) -> int:
+    """How deep ``[`` and ``{`` nest in JSON5 text, outside strings and comments."""
+    depth = deepest = 0
+    for token in _NESTING_TOKENS.finditer(text):
+        bracket = token.group()
+        if bracket in ("[", "{"):
+            depth += 1
+            deepest = max(deepest, depth)
+        elif bracket in ("]", "}"):
+            depth -= 1
+    return deepest
+
+
 def _base(config_file: str | None) -> zenoh.Config:
     if config_file is None:
         return zenoh.Config()
     path = Path(config_file)
     if not path.is_file():
         raise SwarmposeError(f"{config_file}: no such Zenoh configuration file")
+    if _nesting(read_text(path, "--config")) > MAX_NESTING:
+        raise SwarmposeError(f"{config_file}: invalid Zenoh configuration: nested deeper than {MAX_NESTING} levels")
     try:
         return zenoh.Config.from_file(str(path))
-    except Exception as exc:  # zenoh raises ZError with the parser's message
-        raise SwarmposeError(f"{config_file}: invalid Zenoh configuration: {exc}") from None
+    except zenoh.ZError as exc:
+        message = zenoh_message(exc)
+        where = f"{config_file}:{message.line}" if message.line is not None else config_file
+        column = f" (column {message.column})" if message.column is not None else ""
+        raise SwarmposeError(f"{where}: invalid Zenoh configuration: {message.text}{column}") from None
 
 
 def _insert(conf: zenoh.Config, key: str, value: Any) -> None:
-    conf.insert_json5(key, json.dumps(value))
+    """Set ``key`` (a flag's value, or swarmpose's own); Zenoh's refusal names the key, never the value
+    (it may be a password)."""
+    with zenoh_errors(f"Zenoh configuration {key}"):
+        conf.insert_json5(key, json.dumps(value))
 
 
 def _common(conf: zenoh.Config, lease_ms: int) -> None:
@@ -168,9 +197,18 @@ def router_config(listen: list[str], connect: list[str] | None = None, config_fi
     return conf
 
 
+def _endpoints(conf: zenoh.Config, key: str) -> list[str]:
+    """The endpoints under ``key`` (a list, or lists per mode)."""
+    value = _get(conf, key)
+    lists = value.values() if isinstance(value, dict) else [value]
+    return [e for endpoints in lists if isinstance(endpoints, list) for e in endpoints if isinstance(e, str)]
+
+
 def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
-    """Open a session, turning Zenoh's error into a one-line :class:`SwarmposeError`."""
-    try:
+    """Open a session; Zenoh's error becomes a one-line :class:`SwarmposeError` saying what the session
+    was to listen on (a router) or connect to (a client)."""
+    router = _get(conf, "mode") == "router"
+    key, verb = ("listen/endpoints", "listen on") if router else ("connect/endpoints", "connect to")
+    endpoints = ", ".join(_endpoints(conf, key)) or "(none)"
+    with zenoh_errors(f"{what}: cannot open Zenoh session ({verb} {endpoints})"):
         return zenoh.open(conf)
-    except Exception as exc:
-        raise SwarmposeError(f"{what}: cannot open Zenoh session: {exc}") from None
