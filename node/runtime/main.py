@@ -12,7 +12,7 @@ import sys
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.agent_file import AgentData, AgentFile, ScenarioAgent, classify_configs
 from swarmpose.problem.scenario import load_scenario
-from swarmpose.runtime.arguments import Parser, positive
+from swarmpose.runtime.arguments import Parser, non_negative_int, positive
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 from swarmpose.runtime.settings import AgentSettings, make_agent
@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--handshake-timeout", type=positive, default=30.0, metavar="S",
                    help="give up when a neighbour has not answered the start-up round after S seconds")
     AgentSettings.add_arguments(p)
-    p.add_argument("--seed", type=int, default=None, help="seed of the injected faults (default: random)")
+    p.add_argument("--seed", type=non_negative_int, default=None, help="seed of the injected faults (default: random)")
     add_security_options(p)
     p.add_argument("--watch-parent", type=int, default=None, metavar="PID", help=argparse.SUPPRESS)
     p.set_defaults(func=run)

@@ -7,7 +7,7 @@ import argparse
 from swarmpose.errors import SwarmposeError
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.scenario import load_scenario, save_scenario
-from swarmpose.runtime.arguments import non_negative, output_dir, output_file, positive, positive_int
+from swarmpose.runtime.arguments import non_negative, non_negative_int, output_dir, output_file, positive, positive_int
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.scenarios import generators
 from swarmpose.tools.scenarios.perturb import perturb
@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     make.add_argument("--width", type=positive_int, default=None, help="grid width (default: √agents rounded)")
     make.add_argument("--height", type=positive_int, default=None, help="grid height (default: agents / width)")
     make.add_argument("--radius", type=positive, default=None, help="random-geometric connection radius, metres")
-    make.add_argument("--seed", type=int, default=0, help="seed of every random draw (a seed reproduces the file)")
+    make.add_argument("--seed", type=non_negative_int, default=0,
+                      help="seed of every random draw (a seed reproduces the file)")
     make.add_argument("--dimension", type=int, choices=[2, 3], default=3, help="3-D, or the planar (yaw) variant")
     make.add_argument("--spread", type=non_negative, default=None, metavar="DEG",
                       help="orientations within DEG of a common frame (default: uniform on SO(3))")
@@ -73,7 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rot-noise-deg", type=non_negative, metavar="D",
                    help="per-axis std of the rotation noise, degrees")
     p.add_argument("--trans-noise", type=non_negative, metavar="SIGMA", help="std of the translation noise, per axis")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the isotropic noise (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="random seed of the isotropic noise (default 0)")
     p.add_argument("--weights", choices=("noise", "keep"), default="noise",
                    help="isotropic noise: information from the noise levels (default) or the file's")
     p.set_defaults(func=_perturb)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from swarmpose.runtime.arguments import number, output_dir, positive
+from swarmpose.runtime.arguments import non_negative_int, number, output_dir, positive
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.commands.observe import (
     add_observe_options,
@@ -31,7 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--logs", default=None, metavar="DIR", type=output_dir, help="directory for the children's logs")
     p.add_argument("--faults", default=None, metavar="FILE.json",
                    help="fault schedule: kill/restart/stop/cont agents, kill/restart the router (see README)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the injected faults (agent i gets SEED·1000+i)")
+    p.add_argument("--seed", type=non_negative_int, default=None,
+                   help="seed of the injected faults (agent i gets SEED·1000+i)")
     AgentSettings.add_arguments(p)
     add_observe_options(p)
     p.set_defaults(func=run_spawn)
@@ -39,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = sub.add_parser("demo", help="the paper's 5-agent ring, full pose, with the live dashboard",
                        epilog=EXIT_CODES_EPILOG)
     d.add_argument("--agents", type=number(3, integer=True), default=5, help="agents on the ring (at least 3)")
-    d.add_argument("--seed", type=int, default=1, help="seed of the ring's scenario")
+    d.add_argument("--seed", type=non_negative_int, default=1, help="seed of the ring's scenario")
     d.add_argument("--estimator", choices=["consensus", "gauss-newton"], default="consensus",
                    help="consensus (the paper's law) or gauss-newton (maximum likelihood; also shows the consensus "
                         "equilibrium's error on the same ring)")
