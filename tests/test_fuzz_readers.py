@@ -25,11 +25,11 @@ from swarmpose.problem.scenario import load_scenario, save_scenario
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.security import Roles, Security, load_roles, read_password, team_policy
 from swarmpose.tools.deployment.inventory import load_inventory
+from swarmpose.tools.evaluation.truth import truth_for_poses
 from swarmpose.tools.formats import trajectory
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.tags import OTHER_ELEMENTS, TAGS
 from swarmpose.tools.launch.fault_schedule import ACTIONS, load_schedule
-from swarmpose.tools.plots.inputs import read_truth
 from swarmpose.tools.scenarios import generators
 from tests import fuzz_inputs as fz
 from tests.test_toro import random_toro, toro_lines
@@ -97,7 +97,10 @@ def _trajectory_bases(tmp: Path) -> list[bytes]:
 def _read_trajectories(path: str) -> None:
     """Every trajectory reader on the file — each format's, plot's ``--truth`` (their rejections
     checked), then TUM or KITTI by the count of numbers, whose outcome is counted."""
-    for read in (trajectory.read_tum, trajectory.read_kitti, read_truth):
+    def truth(p: str | Path) -> object:  # plot --truth / solve --truth: matched to poses 0…2 of a 3-D estimate
+        return truth_for_poses(p, np.arange(3), 3)
+
+    for read in (trajectory.read_tum, trajectory.read_kitti, truth):
         try:
             read(path)
         except SwarmposeError as exc:
