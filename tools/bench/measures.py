@@ -1,5 +1,5 @@
-"""What the team benchmarks read off a run: CPU and memory of its processes (from /proc), and
-the delivery figures derived from the observer's report (README, "Observer report")."""
+"""What the team benchmarks read off a run: CPU, memory, open files and threads of its processes
+(from /proc), and the delivery figures derived from the observer's report (README, "Observer report")."""
 
 from __future__ import annotations
 
@@ -24,6 +24,18 @@ def pss_mib(pid: int) -> float:
         if line.startswith("Pss:"):
             return int(line.split()[1]) / 1024.0
     return 0.0
+
+
+def status_fields(pid: int) -> tuple[int, int]:
+    """(resident set size in KiB, threads) of a live process, from ``/proc/PID/status`` (``VmRSS``,
+    ``Threads``; OSError once it is gone, KeyError for a zombie, which has no ``VmRSS``)."""
+    fields = dict(line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines() if ":" in line)
+    return int(fields["VmRSS"].split()[0]), int(fields["Threads"])
+
+
+def open_fds(pid: int) -> int:
+    """How many file descriptors a live process holds open (the entries of ``/proc/PID/fd``)."""
+    return len(os.listdir(f"/proc/{pid}/fd"))
 
 
 def bytes_received(report: dict) -> int:

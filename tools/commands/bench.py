@@ -8,6 +8,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from swarmpose.errors import SwarmposeError
 from swarmpose.files import write_atomically
 from swarmpose.runtime.arguments import output_file
 from swarmpose.runtime.flags import add_flags, from_namespace
@@ -15,6 +16,7 @@ from swarmpose.tools.bench.distributed import DistributedBench, bench_distribute
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
 from swarmpose.tools.bench.runtime import RuntimeBench, bench_runtime
 from swarmpose.tools.bench.simulate import STUDIES, SimulateBench, bench_simulate
+from swarmpose.tools.bench.soak import SoakBench, bench_soak
 from swarmpose.tools.bench.solve import SolveBench, bench_solve, table
 from swarmpose.tools.bench.tls import TlsBench, bench_tls
 
@@ -34,7 +36,8 @@ def _emit(doc: Any, path: str | None, indent: int = 2) -> None:
 
 def _team_bench(name: str, help: str, options: type, run: Callable[..., dict[str, Any]],
                 ok: Callable[[dict[str, Any]], bool]) -> Callable[[argparse._SubParsersAction], None]:
-    """A benchmark of real teams: its flags, then ``run(options, progress)``, JSON out, exit 0 if ``ok``."""
+    """A benchmark of real teams: its flags, then ``run(options, progress)``, JSON out, exit 0 if ``ok``.
+    Flags whose values conflict (the options refuse them) are a usage error, before any work."""
 
     def register(sub: argparse._SubParsersAction) -> None:
         p = sub.add_parser(name, help=help)
@@ -43,7 +46,11 @@ def _team_bench(name: str, help: str, options: type, run: Callable[..., dict[str
                        help="write the figures as JSON (default: standard output)")
 
         def execute(args: argparse.Namespace) -> int:
-            doc = run(from_namespace(options, args), _progress)
+            try:
+                chosen: Any = from_namespace(options, args)
+            except SwarmposeError as exc:
+                p.error(str(exc))
+            doc = run(chosen, _progress)
             _emit(doc, args.json)
             return 0 if ok(doc) else 1
 
@@ -65,6 +72,8 @@ TEAM_BENCHES = (
                 bench_distributed, lambda doc: True),
     _team_bench("tls", "time to converge and messages/s with and without TLS, auth and ACL", TlsBench, bench_tls,
                 lambda doc: all(r["converged"] for rows in doc["runs"].values() for r in rows)),
+    _team_bench("soak", "a team under chaos for minutes: recovery after every fault, RSS, fds and threads of "
+                "every process, orphans", SoakBench, bench_soak, lambda doc: bool(doc["ok"])),
 )
 
 

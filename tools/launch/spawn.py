@@ -76,10 +76,15 @@ class FaultRunner:
 
 def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard: bool = False,
           before_stop: Callable[[ProcessGroup, dict], None] | None = None,
-          on_tick: Sequence[Callable[[Observer], None]] = ()) -> TeamResult:
+          on_tick: Sequence[Callable[[Observer], None]] = (),
+          on_start: Callable[[ProcessGroup, FaultRunner], None] | None = None,
+          hold: Callable[[], bool] | None = None) -> TeamResult:
     """Start the team of ``scenario_path``, observe it to a verdict, stop it.
 
     ``on_tick`` run with the observer after each of its polls (progress, recorders);
+    ``on_start(group, faults)`` runs once every child is started, before the observation (``bench
+    soak`` samples the group's processes and times the fault runner's faults); while ``hold()`` is
+    true a convergence verdict is held back, as it is while the fault schedule runs;
     ``before_stop(group, report)`` runs after the verdict while every child still runs
     (benchmarks sample the children's CPU time and memory there).  Raises :class:`TeamAborted`
     (after stopping everything) when a child crashed.
@@ -103,6 +108,8 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
             seed = ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else []
             group.start(f"agent-{a}", ["agent", "--id", str(a), *common, *seed])
         faults = FaultRunner(group, schedule)
+        if on_start is not None:
+            on_start(group, faults)
 
         def abort() -> str | None:
             crashed = group.crashed()
@@ -114,8 +121,8 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
-        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=[faults.tick, *on_tick],
-                         hold=faults.running)
+        held = faults.running if hold is None else lambda: faults.running() or hold()
+        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=[faults.tick, *on_tick], hold=held)
         result.report["logs"] = str(group.log_dir)
         result.report["faults_applied"] = faults.applied
         if before_stop is not None:
