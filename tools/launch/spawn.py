@@ -76,6 +76,27 @@ class FaultRunner:
         return bool(self.pending)
 
 
+def _router_endpoint(group: ProcessGroup, options: SpawnOptions) -> str:
+    """``--connect``'s endpoint, or that of a router started on a free loopback port (the zygote's
+    imports overlap the router's start-up)."""
+    if options.connect:
+        return options.connect
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(options.agent.lease_ms)])
+    group.prepare_zygote()
+    group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
+    return endpoint
+
+
+def _first_crash(group: ProcessGroup) -> str | None:
+    """Why the team must be aborted: the first child that exited on its own, with its last lines."""
+    crashed = group.crashed()
+    if crashed:
+        c = crashed[0]
+        return f"{c.name} exited with code {c.popen.returncode}: {c.tail(3)}"
+    return None
+
+
 def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard: bool = False,
           before_stop: Callable[[ProcessGroup, dict], None] | None = None,
           on_tick: Sequence[Callable[[Observer], None]] = (),
@@ -99,13 +120,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
     settings = options.agent
     launched = time.monotonic()
     with ProcessGroup(options.logs, zygote=options.zygote) as group:
-        if options.connect:
-            endpoint = options.connect
-        else:
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
-            router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(settings.lease_ms)])
-            group.prepare_zygote()
-            group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
+        endpoint = _router_endpoint(group, options)
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
                   *settings.argv()]
         seeds = {a: ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else [] for a in agents}
@@ -114,19 +129,13 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         if on_start is not None:
             on_start(group, faults)
 
-        def abort() -> str | None:
-            crashed = group.crashed()
-            if crashed:
-                c = crashed[0]
-                return f"{c.name} exited with code {c.popen.returncode}: {c.tail(3)}"
-            return None
-
         watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
         observing = time.monotonic() - launched
         held = faults.running if hold is None else lambda: faults.running() or hold()
-        result = observe(watch, dashboard=dashboard, abort=abort, on_tick=[faults.tick, *on_tick], hold=held)
+        result = observe(watch, dashboard=dashboard, abort=lambda: _first_crash(group),
+                         on_tick=[faults.tick, *on_tick], hold=held)
         alive = result.report.get("first_all_alive_s")
         # from spawn's start (router, zygote, agents); the report's other times count from the observer's
         result.report["launch_to_all_alive_s"] = None if alive is None else observing + alive
