@@ -88,7 +88,7 @@ class EstimatorFamily:
     """One estimator family, as the agent process, the CLI and the observer see it.
 
     * ``options`` — a dataclass of the family's agent flags (:func:`swarmpose.runtime.flags.flag`);
-    * ``default_rate_hz(options)`` — the update rate when ``--rate`` is not given;
+    * ``default_rate_hz(options)`` — the update rate (Hz, or ``auto``) when ``--rate`` is not given;
     * ``make_estimator(data, options)`` — the estimator of one agent;
     * ``decode_measurements(payload, agent)`` — a ``meas`` reply, or a rejection;
     * ``measurement_type`` — the type that decoder returns (how a reply is told to be this family's);
@@ -97,7 +97,7 @@ class EstimatorFamily:
 
     name: str
     options: type[Any]
-    default_rate_hz: Callable[[Any], float]
+    default_rate_hz: Callable[[Any], float | str]
     make_estimator: Callable[[AgentData, Any], Estimator]
     decode_measurements: Callable[[bytes, int], Any]
     measurement_type: type

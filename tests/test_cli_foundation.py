@@ -219,7 +219,7 @@ def test_usage_errors_exit_two(tmp_path, run_cli):
     (["scenario", "from-g2o", "g.g2o", "--agents", "0", "--out", "x.json"],
      "swarmpose scenario from-g2o: error: argument --agents: expected an integer in [1, ∞), got 0"),
     (["spawn", "ring.json", "--tol", "0"], "spawn: error: argument --tol: expected a number in (0, ∞), got 0"),
-    (["spawn", "ring.json", "--rate", "-5"], "argument --rate: expected a number in [0, ∞), got -5"),
+    (["spawn", "ring.json", "--rate", "-5"], "argument --rate: expected 'auto' or a number in [0, ∞), got -5"),
     (["spawn", "ring.json", "--loss", "1.5"], "argument --loss: expected a number in [0, 1), got 1.5"),
     (["simulate", "ring.json", "--drop", "nan"], "argument --drop: expected a number in [0, 1), got nan"),
     (["scenario", "make", "paper-ring", "--out", "/nonexistent/dir/r.json"],

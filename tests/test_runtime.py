@@ -140,15 +140,16 @@ def test_children_exit_when_spawn_itself_is_killed(ring):
 
 
 def test_bench_runtime_measures_a_converged_team(tmp_path):
-    """``bench runtime`` on the smallest size: converged real processes, at the auto rate for 5
-    agents (100 Hz), state messages within the 100-byte budget, the simulator's iterations as the
-    baseline of the ratio, no leave event, and per-agent CPU/PSS sampled from /proc."""
+    """``bench runtime`` on the smallest size: converged real processes at ``--rate auto``, state
+    messages within the 100-byte budget, the simulator's iterations as the baseline of the ratio, no
+    leave event, and per-agent CPU/PSS sampled from /proc."""
     out = tmp_path / "bench.json"
     proc = swarmpose("bench", "runtime", "--agents", "5", "--timeout", "60", "--json", str(out), timeout=150.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     doc = json.loads(out.read_text())
     (row,) = doc["results"]
-    assert doc["rate_hz"] == "auto" and row["rate_hz"] == 100.0
+    assert doc["rate_hz"] == "auto" and row["rate_hz"] == "auto"
+    assert row["iterations_per_s"] == row["iterations_median"] / row["all_alive_to_converged_s"]
     assert row["converged"] and row["distance"] < 1e-6 and row["leave_events"] == 0
     assert 80 <= row["bytes_per_state_message"] <= 100
     assert row["sim_sync_iterations"] > 0

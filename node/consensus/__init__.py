@@ -26,7 +26,8 @@ if TYPE_CHECKING:
     from swarmpose.runtime.estimator import Estimator
 
 NAME = "consensus"
-DEFAULT_RATE_HZ = 100.0
+# --rate auto (swarmpose.runtime.pacing): as fast as the machine delivers the team's states, up to 100 Hz.
+DEFAULT_RATE = "auto"
 
 
 def make_estimator(data: AgentData, options: ConsensusOptions) -> Estimator:
@@ -44,6 +45,6 @@ def make_judge(measurements: Mapping[int, Any], scenario: Scenario | None) -> Ju
     return ConsensusJudge(measurements, scenario)
 
 
-FAMILY = EstimatorFamily(name=NAME, options=ConsensusOptions, default_rate_hz=lambda options: DEFAULT_RATE_HZ,
+FAMILY = EstimatorFamily(name=NAME, options=ConsensusOptions, default_rate_hz=lambda options: DEFAULT_RATE,
                          make_estimator=make_estimator, decode_measurements=decode_measurements,
                          measurement_type=MeasurementSet, make_judge=make_judge)

@@ -39,6 +39,7 @@ from swarmpose.runtime import gil, state_file, wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
 from swarmpose.runtime.neighbours import NeighbourTable, is_newer
+from swarmpose.runtime.pacing import CONTROL_S, RateController
 from swarmpose.runtime.resume import Resumption, holder_tag
 from swarmpose.runtime.security import Security
 from swarmpose.runtime.telemetry import Telemetry
@@ -84,6 +85,7 @@ class RuntimeOptions:
     connect: list[str] = field(default_factory=list)
     config_file: str | None = None
     rate_hz: float = 100.0
+    adaptive_rate: bool = False  # --rate auto: rate_hz is the cap of :class:`~.pacing.RateController`
     lease_ms: int = zconfig.DEFAULT_LEASE_MS
     handshake_timeout_s: float = 30.0
     security: Security | None = None
@@ -320,9 +322,10 @@ class Agent:
         # What start-up built (modules, the estimator's constants) lives as long as the process: out of
         # the collector's generations, so its full collections do not walk it again and again.
         gc.freeze()
-        period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
         heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
-        clock = _LoopClock(time.monotonic(), period or IDLE_WAIT_S)
+        clock = _LoopClock(time.monotonic(), 1.0 / opts.rate_hz if opts.rate_hz > 0 else IDLE_WAIT_S)
+        controller = RateController(opts.rate_hz) if opts.adaptive_rate and opts.rate_hz > 0 else None
+        period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
         while not self.stopping.is_set():
             for j, payload in opts.faults.due():
                 self.table.offer(j, payload)
@@ -336,6 +339,9 @@ class Agent:
             if now - clock.window_start >= 1.0:
                 self._rate = clock.window_count / (now - clock.window_start)
                 clock.window_start, clock.window_count = now, 0
+            if controller is not None and now - clock.last_control >= CONTROL_S:
+                period = 1.0 / controller.update(self.table.queue_delays())
+                clock.last_control = now
             clock.next_tick += period
             delay = clock.next_tick - now
             if delay > 0:
@@ -388,17 +394,19 @@ class Agent:
 
 @dataclass
 class _LoopClock:
-    """The update loop's timing state: next tick, last publish, the rate window, the last step's
-    neighbour version, whether the injected pause happened, and the smoothed step interval."""
+    """The update loop's timing state: next tick, last publish, the rate window, the last ``--rate auto``
+    control step, the last step's neighbour version, whether the injected pause happened, and the
+    smoothed step interval."""
 
     next_tick: float
     interval: float
     last_publish: float = 0.0
     window_start: float = 0.0
     window_count: int = 0
+    last_control: float = 0.0
     used_version: int = -1
     paused: bool = False
     last_step: float = field(default_factory=time.perf_counter)
 
     def __post_init__(self) -> None:
-        self.last_publish = self.window_start = self.next_tick
+        self.last_publish = self.window_start = self.last_control = self.next_tick

@@ -6,7 +6,9 @@ on Zenoh's threads.  A message is accepted only if it decodes and validates
 the same or a higher iteration of the same incarnation (a neighbour republishes its
 iteration while it waits), or a new incarnation stamped later (a restarted neighbour).
 Anything else is dropped and counted by reason; an accepted message replaces the
-neighbour's entry and nothing else, so a rejected one never touches the estimate.
+neighbour's entry and nothing else, so a rejected one never touches the estimate.  The time an
+accepted message took (arrival − the sender's stamp) feeds the ``--rate auto`` rule
+(:mod:`swarmpose.runtime.pacing`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Callable
 from typing import Any
 
 from swarmpose.runtime import wire
+from swarmpose.runtime.pacing import QueueDelays
 
 # A state decoder: (payload, id from the key) -> a message with ``inc``, ``k`` and ``stamp``, or Rejected.
 Decoder = Callable[[bytes, int], Any]
@@ -43,6 +46,7 @@ class NeighbourTable:
         self.bytes = 0
         self.dropped: Counter[str] = Counter()
         self.version = 0
+        self._delays = QueueDelays()
 
     def offer(self, key_id: int, payload: bytes) -> bool:
         """Validate and store one received state payload; True if it was accepted."""
@@ -60,10 +64,13 @@ class NeighbourTable:
             if last is not None and not is_newer(msg, last):
                 self.dropped["replay"] += 1
                 return False
+            now = time.monotonic()
             self._latest[key_id] = msg
             self._payloads[key_id] = payload
-            self._received_at[key_id] = time.monotonic()
+            self._received_at[key_id] = now
             self.version += 1
+            if msg.stamp > 0:  # a stamp of 0 is an estimator that does not stamp its states
+                self._delays.add(key_id, time.time() - msg.stamp, now)
             return True
 
     def restore_counters(self, counters: dict[str, Any]) -> None:
@@ -86,6 +93,11 @@ class NeighbourTable:
         """The number of states accepted so far and a copy of the latest ones."""
         with self._lock:
             return self.version, dict(self._latest)
+
+    def queue_delays(self) -> list[float]:
+        """The queueing delays (s) of the states accepted since the last call (:class:`~.pacing.QueueDelays`)."""
+        with self._lock:
+            return self._delays.take()
 
     def held_payload(self, neighbour: int) -> bytes | None:
         """The last accepted payload of ``neighbour`` as received (served to it when it restarts)."""

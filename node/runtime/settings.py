@@ -15,9 +15,10 @@ from typing import TYPE_CHECKING, Any
 from swarmpose.families import FAMILIES, family
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.agent import Agent, RuntimeOptions
-from swarmpose.runtime.arguments import fraction_below_one, non_negative, positive, positive_int
+from swarmpose.runtime.arguments import fraction_below_one, positive, positive_int
 from swarmpose.runtime.faults import Delay, Pause, ReceiveFaults
 from swarmpose.runtime.flags import add_flags, flag, from_namespace, to_argv
+from swarmpose.runtime.pacing import AUTO, AUTO_CAP_HZ, rate_flag
 from swarmpose.runtime.security import Security
 
 if TYPE_CHECKING:
@@ -56,9 +57,10 @@ class AgentSettings:
     estimator: str = flag("consensus", "--estimator", "consensus (the paper's law) or gauss-newton (distributed "
                           "maximum likelihood of robot trajectories: the scenario's owner map)",
                           choices=tuple(FAMILIES))
-    rate: float | None = flag(None, "--rate", "update rate in Hz; 0 = as fast as possible (default 100, and 0 for "
-                              "the lock-step --gn-method two-level, whose stages only wait for messages)",
-                              metavar="HZ", parse=non_negative)
+    rate: float | str | None = flag(None, "--rate", "update rate in Hz; 0 = as fast as possible; auto = up to 100 Hz, "
+                                    "slowing down while received states queue (default auto, and 0 for the "
+                                    "lock-step --gn-method two-level, whose stages only wait for messages)",
+                                    metavar="HZ|auto", parse=rate_flag)
     lease_ms: int = flag(zconfig.DEFAULT_LEASE_MS, "--lease-ms", "Zenoh link lease: a frozen agent is seen as gone "
                          "after about this long", metavar="MS", parse=positive_int)
     faults: FaultSettings = field(default_factory=FaultSettings)
@@ -70,8 +72,8 @@ class AgentSettings:
             return self.family_options
         return family(self.estimator).options()
 
-    def rate_hz(self) -> float:
-        """``--rate``, else the family's default for its options."""
+    def rate_hz(self) -> float | str:
+        """``--rate``, else the family's default for its options: Hz, or ``auto``."""
         return self.rate if self.rate is not None else family(self.estimator).default_rate_hz(self.options())
 
     def argv(self) -> list[str]:
@@ -97,8 +99,10 @@ class AgentSettings:
                 seed: int | None = None) -> RuntimeOptions:
         """The agent process's run-time options for these settings and the given connection."""
         f = self.faults
+        rate = self.rate_hz()
         return RuntimeOptions(
-            namespace=namespace, connect=list(connect or []), config_file=config_file, rate_hz=self.rate_hz(),
+            namespace=namespace, connect=list(connect or []), config_file=config_file,
+            rate_hz=AUTO_CAP_HZ if rate == AUTO else float(rate), adaptive_rate=rate == AUTO,
             lease_ms=self.lease_ms, handshake_timeout_s=handshake_timeout_s, stale_after_s=f.stale_after,
             faults=ReceiveFaults(f.loss, Delay.parse(f.delay) if f.delay else Delay(), seed),
             pause=Pause.parse(f.pause_after) if f.pause_after else None, telemetry_dir=f.telemetry,

@@ -37,9 +37,9 @@ from swarmpose.problem.scenario import save_scenario
 from swarmpose.runtime import wire, zconfig
 from swarmpose.runtime.flags import flag
 from swarmpose.runtime.neighbours import NeighbourTable
+from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import cpu_seconds, thread_cpu_seconds
-from swarmpose.tools.bench.runtime import auto_rate
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 from swarmpose.tools.scenarios import generators
 
@@ -56,14 +56,11 @@ class AgentBench:
     dimension: int = flag(3, "--dimension", "2 or 3", metavar="D")
     iterations: int = flag(2000, "--iterations", "iterations timed in process")
     team: int = flag(20, "--team", "agents of the real team measured from /proc (0: no team)")
-    rate: str = flag("auto", "--rate", "the team's rate in Hz, or auto (bench runtime's min(100, 500/agents))",
-                     metavar="HZ|auto")
+    rate: float | str = flag(AUTO, "--rate", "the team's rate in Hz, or auto (each agent up to 100 Hz, slower "
+                             "while the states it receives queue)", metavar="HZ|auto", parse=rate_flag)
     window: float = flag(10.0, "--window", "seconds of the team's steady state measured", metavar="S")
     seed: int = flag(1, "--seed", "seed of the fake neighbours and of the team's scenario")
     lease_ms: int = flag(5000, "--lease-ms", "Zenoh link lease of the team's router and agents")
-
-    def team_rate(self) -> float:
-        return auto_rate(self.team) if self.rate == "auto" else float(self.rate)
 
 
 def fake_agent(degree: int, dimension: int, seed: int) -> ConsensusEstimator:
@@ -249,7 +246,7 @@ def team(options: AgentBench, workdir: Path) -> dict[str, Any]:
     path = workdir / f"rg{options.team}.json"
     save_scenario(scenario, path)
     degrees = np.bincount(np.asarray(scenario.edges).ravel(), minlength=scenario.n)
-    namespace, rate = f"benchagent{options.team}", options.team_rate()
+    namespace, rate = f"benchagent{options.team}", options.rate
     prefix = zconfig.namespace_prefix(namespace)
     settings = AgentSettings(rate=rate, lease_ms=options.lease_ms)
     with ProcessGroup(str(workdir / "logs")) as group:

@@ -4,10 +4,11 @@ For each size, in one run: seconds from launch to converged and from all-alive t
 converged; per-agent iterations to converge against the synchronous simulator's
 iterations for the same tolerance (ratio); delivered state messages per second; bytes per
 state message; CPU seconds and PSS per agent (read from /proc just before the team is
-stopped).  Each size runs at ``--rate auto`` unless a rate is given: 2 cores carry about
-500 agent updates/s with their deliveries and room to spare, and a team asked for more
-converges more slowly, not faster: rates spread out by degree and messages to starved
-agents are dropped (README, "Runtime benchmark").
+stopped), and the count of leave events (an agent's lease that expired in a team where nobody
+left).  Each size runs at ``--rate auto`` unless a rate is given: every agent slows down while the
+states it receives queue up (:mod:`swarmpose.runtime.pacing`), so one rule serves every team size — a team
+asked for more updates than the machine delivers converges more slowly, not faster (README, "Runtime
+benchmark").
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import save_scenario
 from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
+from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import bytes_received, cpu_seconds, messages_per_s, pss_mib
 from swarmpose.tools.launch.processes import ProcessGroup
@@ -33,25 +35,15 @@ from swarmpose.tools.launch.spawn import SpawnOptions, spawn
 from swarmpose.tools.scenarios import generators
 from swarmpose.tools.simulation.consensus import run_sync
 
-# --rate auto: agents × rate ≤ this many updates/s, capped at 100 Hz (what a 2-core host sustains:
-# README, "Runtime benchmark").
-AUTO_UPDATES_PER_S = 500.0
-MAX_AUTO_RATE_HZ = 100.0
-
-
-def auto_rate(agents: int) -> float:
-    """The ``--rate auto`` of a team size: 100 Hz up to 5 agents, then 500/agents Hz."""
-    return min(MAX_AUTO_RATE_HZ, AUTO_UPDATES_PER_S / agents)
-
 
 @dataclass(frozen=True)
 class RuntimeBench:
-    """``bench runtime``: the team sizes, scenario seed, rate (None: auto), tolerance, budget and lease."""
+    """``bench runtime``: the team sizes, scenario seed, rate (auto or Hz), tolerance, budget and lease."""
 
     agents: str = flag("5,20,50,100", "--agents", "comma-separated team sizes")
     seed: int = flag(1, "--seed", "seed of the random-geometric scenarios")
-    rate: str = flag("auto", "--rate", "agent rate in Hz, or auto: min(100, 500/agents) Hz, what a 2-core machine "
-                     "sustains", metavar="HZ|auto")
+    rate: float | str = flag(AUTO, "--rate", "agent rate in Hz, or auto: each agent up to 100 Hz, slower while "
+                             "the states it receives queue", metavar="HZ|auto", parse=rate_flag)
     tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
     timeout: float = flag(300.0, "--timeout", "time budget per team size", metavar="S", parse=positive)
     lease_ms: int = flag(5000, "--lease-ms", "Zenoh link lease of router, agents and observer; 1000 expires on a "
@@ -59,17 +51,6 @@ class RuntimeBench:
 
     def sizes(self) -> list[int]:
         return parse_sizes(self.agents, "--agents")
-
-    def rate_for(self, agents: int) -> float:
-        if self.rate == "auto":
-            return auto_rate(agents)
-        try:
-            value = float(self.rate)
-        except ValueError:
-            raise SwarmposeError(f"--rate must be 'auto' or a number ≥ 0, got {self.rate!r}") from None
-        if not value >= 0:
-            raise SwarmposeError(f"--rate must be 'auto' or a number ≥ 0, got {self.rate!r}")
-        return value
 
 
 def parse_sizes(text: str, flag_name: str) -> list[int]:
@@ -83,7 +64,7 @@ def parse_sizes(text: str, flag_name: str) -> list[int]:
     return sizes
 
 
-def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, lease_ms: int,
+def bench_size(agents: int, seed: int, rate: float | str, tol: float, timeout: float, lease_ms: int,
                workdir: Path) -> dict:
     """One team size: spawn it, observe it to ``tol``, sample its processes."""
     scenario = generators.random_geometric(agents, seed=seed)
@@ -126,6 +107,8 @@ def bench_size(agents: int, seed: int, rate: float, tol: float, timeout: float, 
         "pss_mib_per_agent": float(np.mean(samples["pss"])) if samples["pss"] else None,
         "wall_s": wall,
         "rate_hz": rate,
+        "iterations_per_s": (median_iter / report["converged_after_all_alive_s"]
+                             if median_iter and report["converged_after_all_alive_s"] else None),
         "lease_ms": lease_ms,
         "leave_events": sum(1 for e in report["events"] if e["event"] == "leave"),
     }
@@ -136,11 +119,10 @@ def bench_runtime(options: RuntimeBench, progress: Callable[[dict[str, Any]], No
     rows = []
     with tempfile.TemporaryDirectory(prefix="swarmpose-bench-") as tmp:
         for n in options.sizes():
-            row = bench_size(n, options.seed, options.rate_for(n), options.tol, options.timeout, options.lease_ms,
+            row = bench_size(n, options.seed, options.rate, options.tol, options.timeout, options.lease_ms,
                              Path(tmp))
             rows.append(row)
             if progress is not None:
                 progress(row)
-    rate: str | float = "auto" if options.rate == "auto" else options.rate_for(0)
-    return {"benchmark": "runtime", "tol": options.tol, "rate_hz": rate, "lease_ms": options.lease_ms,
+    return {"benchmark": "runtime", "tol": options.tol, "rate_hz": options.rate, "lease_ms": options.lease_ms,
             "results": rows}
