@@ -111,7 +111,21 @@ def bench_size(agents: int, seed: int, rate: float | str, tol: float, timeout: f
                              if median_iter and report["converged_after_all_alive_s"] else None),
         "lease_ms": lease_ms,
         "leave_events": sum(1 for e in report["events"] if e["event"] == "leave"),
+        # everyone at once is the observer's own session expiring, not the agents'
+        "agents_that_left": len({e["agent"] for e in report["events"] if e["event"] == "leave"}),
+        "most_leaves_at_once": _most_at_once(report["events"], "leave"),
     }
+
+
+def _most_at_once(events: list[dict[str, Any]], kind: str, within_s: float = 1.0) -> int:
+    """The largest number of ``kind`` events within ``within_s`` of each other (0 if none)."""
+    times = sorted(e["t"] for e in events if e["event"] == kind)
+    start, most = 0, 0
+    for end, t in enumerate(times):
+        while t - times[start] > within_s:
+            start += 1
+        most = max(most, end - start + 1)
+    return most
 
 
 def bench_runtime(options: RuntimeBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
