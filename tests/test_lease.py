@@ -18,7 +18,8 @@ STOP_AT_S = 0.3
 
 
 @pytest.mark.parametrize("lease_ms", [zconfig.DEFAULT_LEASE_MS, 3000])
-def test_a_frozen_agent_is_gone_within_two_leases_and_nobody_else_leaves(ring: Path, tmp_path: Path, lease_ms: int) -> None:
+def test_a_frozen_agent_is_gone_within_two_leases_and_nobody_else_leaves(ring: Path, tmp_path: Path,
+                                                                         lease_ms: int) -> None:
     lease = lease_ms / 1000.0
     schedule = tmp_path / "faults.json"
     schedule.write_text(json.dumps([{"at": STOP_AT_S, "action": "stop", "agent": 1},
