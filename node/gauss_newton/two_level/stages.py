@@ -117,8 +117,8 @@ def relay_plan(team: list[int], neighbours: dict[int, list[int]]) -> Plan:
     contribution serves all of them at once: for each origin, level by level of its breadth-first
     tree, the agents of level d that relay are a greedy cover of level d + 1 (most uncovered first,
     then the lowest id).  Deterministic: every agent computes the same plan from the same graph.
-    On garage in 16 agents plain flooding (every agent relaying everything once) received 4–8
-    times the contributions an agent needs (``docs/distributed.md``)."""
+    With flooding (every agent relaying everything once) an agent receives each contribution from
+    every neighbour; with the plan, from the few that cover it."""
     plan: Plan = {}
     for origin in team:
         level, seen = [origin], {origin}
