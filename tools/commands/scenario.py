@@ -1,25 +1,31 @@
-"""``swarmpose scenario make|from-g2o|split|perturb``: write scenario, per-agent and g2o files."""
+"""``swarmpose scenario make|from-g2o|split|perturb|corrupt``: write scenario, per-agent and g2o files."""
 
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 
 from swarmpose.errors import InputError, SwarmposeError
+from swarmpose.files import write_atomically
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.scenario import load_scenario, save_scenario
 from swarmpose.runtime.arguments import (
     non_negative,
+    non_negative_int,
     output_dir,
     output_file,
     output_file_ending,
     positive,
     positive_int,
+    probability,
 )
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
 from swarmpose.tools.formats.trajectory import write_tum
 from swarmpose.tools.scenarios import generators
+from swarmpose.tools.scenarios.corrupt import corrupt, corrupt_scenario
 from swarmpose.tools.scenarios.perturb import perturb
 from swarmpose.tools.scenarios.split import split_scenario
 
@@ -33,6 +39,15 @@ PERTURB_HELP = """Write a noisy variant of a pose graph for the Gauss–Newton p
   follow the noise (--weights noise, default) or stay (--weights keep).
 
 The output holds the new edges and a VERTEX guess chained along them (odometry first)."""
+
+
+CORRUPT_HELP = """Write a variant of a pose graph with wrong loop closures (for tests and benchmarks).
+
+round(FRACTION × the non-odometry measurements) — odometry joins consecutive vertex ids — are
+replaced (default) or, with --add, joined by as many new measurements between random pose pairs;
+each gets a rotation uniform on SO(d) and a translation uniform within the graph's extent
+(docs/robust.md).  OUT.outliers.json lists them ({"edge": index among the EDGE lines or
+measurements, "from", "to", "change": "replaced" | "added"}); no estimator reads it."""
 
 
 def _add_noise_options(p: argparse.ArgumentParser) -> None:
@@ -99,6 +114,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", choices=("noise", "keep"), default="noise",
                    help="isotropic noise: information from the noise levels (default) or the file's")
     p.set_defaults(func=_perturb)
+
+    _register_corrupt(scen)
+
+
+def _register_corrupt(scen: argparse._SubParsersAction) -> None:
+    """``scenario corrupt``: its flags."""
+    c = scen.add_parser("corrupt", help="replace or add a seeded fraction of loop closures with random relative poses",
+                        description=CORRUPT_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    c.add_argument("file", help="g2o file, or scenario .json file")
+    c.add_argument("--outliers", required=True, type=probability, metavar="FRACTION",
+                   help="fraction of the non-odometry measurements to corrupt, in [0, 1]")
+    c.add_argument("--seed", type=non_negative_int, default=0,
+                   help="random seed (a seed reproduces the file; default 0)")
+    c.add_argument("--add", action="store_true",
+                   help="add that many outliers between random poses instead of replacing measurements")
+    c.add_argument("--out", required=True, type=output_file, metavar="OUT",
+                   help="the corrupted graph (same format as the input); the outliers go to OUT.outliers.json")
+    c.set_defaults(func=_corrupt)
 
 
 def _make(args: argparse.Namespace) -> int:
@@ -167,4 +200,33 @@ def _perturb(args: argparse.Namespace) -> int:
     guess = sesync_cost(noisy, noisy.initial_t, noisy.initial_R).total
     print(f"wrote {args.out}: {noisy.m} measurements of {args.file} with noise {what}; "
           f"f at the chained guess {guess:.6g}")
+    return 0
+
+
+def outliers_path(out: str) -> Path:
+    """The side file of ``scenario corrupt --out OUT``: ``OUT.outliers.json`` (OUT without its suffix)."""
+    return Path(out).with_suffix(".outliers.json")
+
+
+def _corrupt(args: argparse.Namespace) -> int:
+    scenario_input = Path(args.file).suffix.lower() == ".json"
+    if scenario_input:
+        scenario, outliers = corrupt_scenario(load_scenario(args.file), args.outliers, args.seed, args.add)
+        m = scenario.measurements.m
+    else:
+        result = corrupt(read_g2o(args.file), args.outliers, args.seed, args.add)
+        outliers, m = result.outliers, result.graph.m
+    side = outliers_path(args.out)
+    doc = {"source": args.file, "fraction": args.outliers, "seed": args.seed,
+           "mode": "added" if args.add else "replaced", "edges": m, "outliers": outliers}
+    try:
+        if scenario_input:
+            save_scenario(scenario, args.out)
+        else:
+            write_g2o(args.out, result.graph)
+        write_atomically(side, json.dumps(doc, indent=1) + "\n")
+    except OSError as exc:
+        raise SwarmposeError(f"cannot write {exc.filename}: {exc.strerror}") from None
+    print(f"wrote {args.out}: {len(outliers)} of {m} measurements of {args.file} are outliers "
+          f"({doc['mode']}, seed {args.seed}); their list: {side}")
     return 0
