@@ -6,6 +6,7 @@ The public API, for programs that embed swarmpose (README, "Python API")::
 
     graph = swarmpose.read_g2o("garage.g2o")                       # pose graphs
     solution = swarmpose.solve(graph, method="rs+ps")              # centralized RS + PS
+    robust = swarmpose.solve_robust(graph, swarmpose.RobustOptions("gnc-tls"))   # + GNC outlier rejection
     scenario = swarmpose.paper_ring(5, seed=1)                     # seeded scenarios
     result = swarmpose.simulate(scenario)                          # in-process team
     result = swarmpose.spawn("ring.json", swarmpose.SpawnOptions(timeout_s=60))   # processes
@@ -49,6 +50,9 @@ _API = {
     "from_g2o": "swarmpose.tools.scenarios.generators",
     "solve": "swarmpose.pgo.pipeline",
     "Solution": "swarmpose.pgo.pipeline",
+    "solve_robust": "swarmpose.pgo.robust",
+    "RobustOptions": "swarmpose.pgo.robust",
+    "RobustSolution": "swarmpose.pgo.robust",
     "simulate": "swarmpose.tools.simulation",
     "SimulateOptions": "swarmpose.tools.simulation",
     "AsyncOptions": "swarmpose.tools.simulation.events",
@@ -94,6 +98,9 @@ __all__ = [
     "from_g2o",
     "solve",
     "Solution",
+    "solve_robust",
+    "RobustOptions",
+    "RobustSolution",
     "simulate",
     "SimulateOptions",
     "AsyncOptions",
@@ -120,6 +127,7 @@ if TYPE_CHECKING:
     from swarmpose.errors import InputError, SwarmposeError
     from swarmpose.gauss_newton.options import GaussNewtonOptions
     from swarmpose.pgo.pipeline import Solution, solve
+    from swarmpose.pgo.robust import RobustOptions, RobustSolution, solve_robust
     from swarmpose.problem.agent_file import ScenarioAgent, load_agent_file
     from swarmpose.problem.graph import PoseGraph
     from swarmpose.problem.scenario import Scenario, load_scenario, save_scenario

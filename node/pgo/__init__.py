@@ -11,6 +11,7 @@ Pure maths, no I/O.  Modules:
 * :mod:`~swarmpose.pgo.linearise` — the PS linearisation (52)–(56)/(62), reusable on a pose subset;
 * :mod:`~swarmpose.pgo.ps` — Algorithm 2 (PS);
 * :mod:`~swarmpose.pgo.pipeline` — init → RS → PS with timings;
+* :mod:`~swarmpose.pgo.robust` — graduated non-convexity (TLS, Geman–McClure) around RS+PS;
 * :mod:`~swarmpose.pgo.structure` — the structural parameter ā, (46), (47), (50);
 * :mod:`~swarmpose.pgo.noise` — η-scaling (58)/(59) and isotropic noise (Appendix I).
 

@@ -19,10 +19,11 @@ from swarmpose.pgo.cost import FULL, ISOTROPIC
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT
 from swarmpose.pgo.pipeline import INITS, METHODS, Solution, solve
 from swarmpose.pgo.ps import COST_THRESHOLD
+from swarmpose.pgo.robust import LOSSES, RobustOptions, RobustSolution, inlier_graph, solve_robust
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.pgo.structure import structural_parameter
 from swarmpose.problem.graph import PoseGraph
-from swarmpose.runtime.arguments import non_negative, output_file, positive_int
+from swarmpose.runtime.arguments import non_negative, output_file, positive, positive_int
 from swarmpose.tools.commands.observe import text_printer, write_report
 from swarmpose.tools.evaluation.truth import Truth, absolute_pose_error, truth_for_graph
 from swarmpose.tools.formats.g2o import read_g2o, write_g2o
@@ -68,6 +69,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="PS linearisation of the translation term: estimate (of eq. 10, default) "
              "or measurement (eq. 52 as printed)",
     )
+    p.add_argument("--robust", choices=LOSSES, default=None,
+                   help="reject wrong measurements: graduated non-convexity around RS+PS with the truncated-least-"
+                        "squares or Geman–McClure loss (docs/robust.md); the report gains 'rejected' and 'weights', "
+                        "--out writes the inlier graph")
+    p.add_argument("--threshold", type=positive, default=None, metavar="C2",
+                   help="--robust: the largest inlier residual c̄² of a measurement's objective term (default: the "
+                        "χ² 0.99 quantile, 11.34 in 2-D, 16.81 in 3-D)")
+    p.add_argument("--trust-odometry", action="store_true",
+                   help="--robust: odometry (consecutive vertex ids) is never rejected")
     p.set_defaults(func=run)
 
 
@@ -95,6 +105,40 @@ def report(graph: PoseGraph, solution: Solution, source: str, read_s: float) -> 
     return out
 
 
+def _robust_options(args: argparse.Namespace) -> RobustOptions | None:
+    """The robust solve asked for, or ``None``; refuses its flags without ``--robust`` or with another
+    method than chordal + RS + PS."""
+    if args.robust is None:
+        if args.threshold is not None or args.trust_odometry:
+            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls|gnc-gm")
+        return None
+    if args.method != "rs+ps" or args.init != "chordal":
+        raise SwarmposeError("--robust runs chordal + RS + PS (the default --method and --init)")
+    return RobustOptions(loss=args.robust, threshold=args.threshold, trust_odometry=args.trust_odometry)
+
+
+def _solve(args: argparse.Namespace, graph: PoseGraph) -> tuple[Solution, RobustSolution | None]:
+    """The plain or (``--robust``) the robust solve; the robust result as well."""
+    robust = _robust_options(args)
+    if robust is None:
+        return solve(graph, args.method, args.init, args.information, args.delta_threshold, args.cost_threshold,
+                     args.max_iterations, args.lever, source=args.file), None
+    fit = solve_robust(graph, robust, args.information, args.delta_threshold, args.cost_threshold,
+                       args.max_iterations, args.lever, source=args.file)
+    return fit.solution, fit
+
+
+def robust_report(graph: PoseGraph, fit: RobustSolution, trust_odometry: bool) -> dict[str, Any]:
+    """The report's robust keys: ``rejected`` (k: index among the file's EDGE lines, vertex ids),
+    ``weights`` (every measurement's, in file order) and ``robust`` (loss, c̄², GNC's counters)."""
+    ids = np.arange(graph.n) if graph.ids is None else graph.ids
+    rejected = [{"edge": int(k), "from": int(ids[graph.i[k]]), "to": int(ids[graph.j[k]]),
+                 "weight": float(fit.weights[k])} for k in fit.rejected]
+    return {"robust": {"loss": fit.loss, "threshold": fit.threshold, "trust_odometry": trust_odometry,
+                       "updates": fit.updates, "mu": fit.mu, "converged": fit.converged},
+            "rejected": rejected, "weights": fit.weights.tolist()}
+
+
 def _write(path: str, writer: Callable[..., object], *args: Any) -> None:
     try:
         writer(path, *args)
@@ -111,14 +155,16 @@ def run(args: argparse.Namespace) -> int:
     truth = truth_for_graph(args.truth, graph) if args.truth else None
     progress.update(f"solving {args.file} (n = {graph.n}, m = {graph.m}): {args.method} from {args.init}", force=True)
     try:
-        solution = solve(
-            graph, args.method, args.init, args.information, args.delta_threshold, args.cost_threshold,
-            args.max_iterations, args.lever, source=args.file,
-        )
+        solution, fit = _solve(args, graph)
     finally:
         progress.close()
     say = text_printer(args)
     out = report(graph, solution, args.file, read_s)
+    if fit is not None:
+        out.update(robust_report(graph, fit, args.trust_odometry))
+        say(f"  robust ({fit.loss}, c̄² = {fit.threshold:.6g}): rejected {len(fit.rejected)} of {graph.m} "
+            f"measurements after {fit.updates} weight updates")
+        graph = inlier_graph(graph, fit.rejected)
     name = "f" if solution.information == ISOTROPIC else "F"
     say(f"{args.file}: {graph.dimension}-D, n={graph.n}, m={graph.m}, {solution.method} from {solution.init}")
     say(
