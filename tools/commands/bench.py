@@ -14,6 +14,8 @@ from swarmpose.runtime.flags import add_flags, from_namespace
 from swarmpose.tools.bench.agent import AgentBench, bench_agent
 from swarmpose.tools.bench.distributed import DistributedBench, bench_distributed
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
+from swarmpose.tools.bench.robust import RobustBench, bench_robust
+from swarmpose.tools.bench.robust import table as robust_table
 from swarmpose.tools.bench.runtime import RuntimeBench, bench_runtime
 from swarmpose.tools.bench.simulate import STUDIES, SimulateBench, bench_simulate
 from swarmpose.tools.bench.solve import SolveBench, bench_solve, table
@@ -101,6 +103,15 @@ def _solve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robust(args: argparse.Namespace) -> int:
+    doc = bench_robust(from_namespace(RobustBench, args), progress=_progress)
+    print(robust_table(doc["cases"]))
+    if args.json:
+        write_atomically(args.json, json.dumps(doc, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("bench", help="run a benchmark and write its figures as JSON")
     bench_sub = parser.add_subparsers(dest="bench", metavar="BENCHMARK", required=True)
@@ -115,3 +126,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(solve, SolveBench)
     solve.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     solve.set_defaults(func=_solve)
+    robust = bench_sub.add_parser("robust", help="GNC-TLS around RS+PS against GTSAM's GncLMOptimizer and plain RS+PS "
+                                  "on g2o datasets with seeded outliers")
+    add_flags(robust, RobustBench)
+    robust.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
+    robust.set_defaults(func=_robust)

@@ -1,0 +1,182 @@
+"""``swarmpose bench robust``: GNC-TLS around RS+PS against GTSAM's ``GncLMOptimizer`` and plain RS+PS.
+
+For each g2o file (the shared datasets present and the graphs shipped in ``tests/data``, each name
+once) and each outlier fraction: the graph corrupted by :func:`~swarmpose.tools.scenarios.corrupt.corrupt`
+(loop closures replaced, seeded), then in this one process
+
+* ``gnc-tls``: :func:`~swarmpose.pgo.robust.solve_robust`, TLS, odometry trusted, default c̄²;
+* ``gtsam``: GTSAM's initialisation (``InitializePose3``/``lago``) + ``GncLMOptimizer`` with the TLS
+  loss, the odometry factors as known inliers and the inlier threshold c̄² on each factor's error
+  (the factors of :func:`~swarmpose.tools.bench.solve.gtsam_problem`, precisions 4κ and 2τ, have
+  error ½‖whitened‖² = f's term, so both decide on the same r² ≤ c̄²); rejected: weight < ½;
+* ``rs+ps``: the plain pipeline, the non-robust row (it rejects nothing).
+
+Scored against the side list of true outliers: precision and recall of the rejected set, f on the
+true inliers at the estimate against the optimum of the inlier graph (RS+PS on the graph without the
+true outliers), the RMS position error to that optimum (same gauge, no alignment) and wall time.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmpose.errors import SwarmposeError
+from swarmpose.geometry import so2
+from swarmpose.pgo.cost import sesync_cost
+from swarmpose.pgo.pipeline import solve
+from swarmpose.pgo.robust import RobustOptions, default_threshold, inlier_graph, solve_robust, trusted_measurements
+from swarmpose.problem.graph import PoseGraph
+from swarmpose.runtime.arguments import non_negative_int
+from swarmpose.runtime.flags import flag
+from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
+from swarmpose.tools.bench.solve import gtsam_problem
+from swarmpose.tools.formats.g2o import read_g2o
+from swarmpose.tools.scenarios.corrupt import corrupt
+
+SHIPPED_DIR = Path(__file__).resolve().parents[2] / "tests" / "data"
+FRACTIONS = (0.0, 0.05, 0.1, 0.2)
+
+
+def _fractions(text: str) -> tuple[float, ...]:
+    """A comma-separated list of fractions in [0, 1]."""
+    import argparse
+
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected fractions like 0,0.05,0.1, got {text!r}") from None
+    if not all(0.0 <= v <= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"fractions must be in [0, 1], got {text}")
+    return values
+
+
+def _names(text: str) -> tuple[str, ...]:
+    return tuple(x for x in text.split(",") if x)
+
+
+@dataclass(frozen=True)
+class RobustBench:
+    """``bench robust``: the folders, the files, the outlier fractions, the seed, GTSAM or not."""
+
+    datasets: str = flag(str(DEFAULT_DATASETS_DIR), "--datasets", "folder of .g2o files (skipped if absent)",
+                         metavar="DIR")
+    files: tuple[str, ...] = flag((), "--files", "only these file names (comma-separated)", parse=_names,
+                                  metavar="A.g2o,B.g2o")
+    fractions: tuple[float, ...] = flag(FRACTIONS, "--fractions", "outlier fractions (default 0,0.05,0.1,0.2)",
+                                        parse=_fractions, metavar="F,F,…")
+    seed: int = flag(1, "--seed", "seed of scenario corrupt", parse=non_negative_int)
+    no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
+
+
+def bench_files(options: RobustBench) -> list[Path]:
+    """The g2o files: the shared folder's (when present), then the shipped ones not already there."""
+    found: dict[str, Path] = {}
+    for folder in (Path(options.datasets), SHIPPED_DIR):
+        for path in sorted(folder.glob("*.g2o")) if folder.is_dir() else []:
+            found.setdefault(path.name, path)
+    return [p for name, p in sorted(found.items()) if not options.files or name in options.files]
+
+
+def gtsam_gnc(graph: PoseGraph, c2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """GTSAM initialisation + ``GncLMOptimizer`` (TLS, odometry known inliers, threshold c̄²):
+    positions, rotations and the measurements' weights."""
+    import gtsam
+
+    G = gtsam_problem(graph)  # the prior on pose 0 is factor m
+    init = gtsam.InitializePose3.initialize(G) if graph.dimension == 3 else gtsam.lago.initialize(G)
+    params = gtsam.GncLMParams(gtsam.LevenbergMarquardtParams())
+    params.setLossType(gtsam.GncLossType.TLS)
+    params.setKnownInliers([int(k) for k in np.flatnonzero(trusted_measurements(graph, True))] + [graph.m])
+    optimizer = gtsam.GncLMOptimizer(G, init, params)
+    optimizer.setInlierCostThresholds(c2)
+    values = optimizer.optimize()
+    weights = np.asarray(optimizer.getWeights())[: graph.m]
+    if graph.dimension == 3:
+        poses = gtsam.utilities.extractPose3(values)
+        return np.ascontiguousarray(poses[:, 9:]), np.ascontiguousarray(poses[:, :9].reshape(-1, 3, 3)), weights
+    poses = gtsam.utilities.extractPose2(values)
+    return np.ascontiguousarray(poses[:, :2]), so2.exp(poses[:, 2]), weights
+
+
+def score(rejected: np.ndarray, truth: np.ndarray, inliers: PoseGraph, optimum: tuple[np.ndarray, float],
+          t: np.ndarray, R: np.ndarray, seconds: float) -> dict[str, Any]:
+    """Precision/recall of ``rejected`` against ``truth``, f on the true inliers against their optimum
+    (``optimum`` = (positions, f)), RMS position error to those positions, time."""
+    hits = np.intersect1d(rejected, truth).size
+    cost = sesync_cost(inliers, t, R).total
+    return {
+        "rejected": int(rejected.size), "true_positives": hits,
+        "precision": hits / rejected.size if rejected.size else 1.0,
+        "recall": hits / truth.size if truth.size else 1.0,
+        "inlier_cost": cost, "inlier_cost_excess": cost / optimum[1] - 1.0,
+        "rms_m": float(np.sqrt(np.mean(np.sum((t - optimum[0]) ** 2, axis=1)))), "time_s": seconds,
+    }
+
+
+def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+    start = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - start
+
+
+def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool) -> dict[str, Any]:
+    """One file at one outlier fraction: the three rows of the module docstring."""
+    corrupted = corrupt(graph, fraction, seed)
+    truth = np.array([o["edge"] for o in corrupted.outliers], dtype=np.int64)
+    g = corrupted.graph
+    inliers = inlier_graph(g, truth)
+    clean = solve(inliers)
+    optimum = (clean.t, clean.cost.total)
+    row: dict[str, Any] = {"fraction": fraction, "outliers": int(truth.size), "m": g.m,
+                           "inlier_optimum": clean.cost.total, "load": os.getloadavg()[0]}
+    fit, seconds = _timed(lambda: solve_robust(g, RobustOptions(trust_odometry=True)))
+    row["gnc-tls"] = {**score(fit.rejected, truth, inliers, optimum, fit.solution.t, fit.solution.R, seconds),
+                      "updates": fit.updates}
+    plain, seconds = _timed(lambda: solve(g))
+    row["rs+ps"] = score(np.zeros(0, dtype=np.int64), truth, inliers, optimum, plain.t, plain.R, seconds)
+    if use_gtsam:
+        (t, R, w), seconds = _timed(lambda: gtsam_gnc(g, default_threshold(g.dimension)))
+        row["gtsam"] = score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds)
+    return row
+
+
+def bench_robust(options: RobustBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Every file × fraction (:func:`bench_case`); ``progress(row)`` after each."""
+    files = bench_files(options)
+    if not files:
+        raise SwarmposeError(f"no .g2o files in {options.datasets} or {SHIPPED_DIR}")
+    use_gtsam = not options.no_gtsam and importlib.util.find_spec("gtsam") is not None
+    rows = []
+    for path in files:
+        graph = read_g2o(path)
+        for fraction in options.fractions:
+            row = {"file": path.name, **bench_case(graph, fraction, options.seed, use_gtsam)}
+            rows.append(row)
+            if progress is not None:
+                progress(row)
+    return {"seed": options.seed, "gtsam": use_gtsam, "fractions": list(options.fractions), "cases": rows}
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    """The markdown table of docs/robust.md."""
+    columns = ("file", "outliers", "method", "rejected", "precision", "recall", "inlier f excess", "RMS m", "s",
+               "load")
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        for method in ("gnc-tls", "gtsam", "rs+ps"):
+            x = r.get(method)
+            if x is None:
+                continue
+            cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", method, str(x["rejected"]),
+                     f"{x['precision']:.3f}", f"{x['recall']:.3f}", f"{x['inlier_cost_excess']:.2e}",
+                     f"{x['rms_m']:.3g}", f"{x['time_s']:.2f}", f"{r['load']:.0f}"]
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
