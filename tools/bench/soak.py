@@ -26,12 +26,12 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario, save_scenario
 from swarmpose.runtime.arguments import non_negative, non_negative_int, output_dir, positive, positive_int
 from swarmpose.runtime.flags import flag
+from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.chaos import ChaosPlan, chaos_episodes, schedule_events
 from swarmpose.tools.bench.footprint import MIN_FIT_SAMPLES, footprint
 from swarmpose.tools.bench.growth import FLOORS, NOISE_K, RULE
 from swarmpose.tools.bench.recovery import RecoveryTracker
-from swarmpose.tools.bench.runtime import auto_rate
 from swarmpose.tools.bench.sampling import ProcessSampler, leftovers
 from swarmpose.tools.launch.processes import ProcessGroup
 from swarmpose.tools.launch.spawn import FaultRunner, SpawnOptions, TeamAborted, spawn
@@ -62,8 +62,8 @@ class SoakBench:
     max_down: int = flag(2, "--max-down", "most agents killed or frozen at once", parse=positive_int)
     router_every: int = flag(20, "--router-every", "every how many faults the router restarts (0: never)",
                              metavar="K", parse=non_negative_int)
-    rate: float | None = flag(None, "--rate", "agent rate (default: min(100, 500/agents) Hz, what a 2-core "
-                              "machine sustains)", metavar="HZ", parse=non_negative)
+    rate: float | str = flag(AUTO, "--rate", "agent rate in Hz, or auto (the agents' own rule: up to 100 Hz, "
+                             "slower while the states they receive queue)", metavar="HZ|auto", parse=rate_flag)
     lease_ms: int = flag(1000, "--lease-ms", "Zenoh link lease of router, agents and observer", parse=positive_int)
     tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
     logs: str | None = flag(None, "--logs", "keep the children's logs in DIR (default: a temporary folder, removed)",
@@ -79,9 +79,6 @@ class SoakBench:
     def plan(self) -> ChaosPlan:
         return ChaosPlan(duration_s=self.minutes * 60.0, warmup_s=self.warmup, period_s=self.period,
                          max_down=self.max_down, router_every=self.router_every, seed=self.seed)
-
-    def agent_rate(self) -> float:
-        return auto_rate(self.agents) if self.rate is None else self.rate
 
 
 def agent_neighbours(scenario: Scenario) -> dict[int, set[int]]:
@@ -111,7 +108,7 @@ def _run(path: Path, workdir: Path, namespace: str, options: SoakBench, tracker:
             markers.append(["--listen", router.args[router.args.index("--listen") + 1]])
 
     spawn_options = SpawnOptions(namespace=namespace, logs=options.logs or str(workdir / "logs"), faults=str(schedule),
-                                 agent=AgentSettings(rate=options.agent_rate(), lease_ms=options.lease_ms),
+                                 agent=AgentSettings(rate=options.rate, lease_ms=options.lease_ms),
                                  tol=options.tol, timeout_s=START_BUDGET_S + options.minutes * 60.0 + END_BUDGET_S)
     try:
         result = spawn(str(path), spawn_options, on_tick=[tracker.tick, sampler.tick], on_start=on_start,
@@ -126,7 +123,7 @@ def _settings(options: SoakBench) -> dict[str, Any]:
     """The soak's settings as the JSON document gives them."""
     return {"minutes": options.minutes, "agents": options.agents, "seed": options.seed, "period_s": options.period,
             "sample_s": options.sample, "warmup_s": options.warmup, "max_down": options.max_down,
-            "router_every": options.router_every, "rate_hz": options.agent_rate(), "lease_ms": options.lease_ms,
+            "router_every": options.router_every, "rate_hz": options.rate, "lease_ms": options.lease_ms,
             "tol": options.tol, "logs": options.logs}
 
 
