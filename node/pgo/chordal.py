@@ -18,17 +18,22 @@ from swarmpose.geometry.rotation import project
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import BlockSystem
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.problem.graph import PoseGraph
 
 
-def chordal_rotations(graph: PoseGraph, R_fixed: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """Chordal rotations ``(n, d, d)``; poses with ``free == False`` keep ``R_fixed``'s values."""
+def chordal_rotations(graph: PoseGraph, R_fixed: np.ndarray, free: np.ndarray,
+                      pattern: PosePattern | None = None) -> np.ndarray:
+    """Chordal rotations ``(n, d, d)``; poses with ``free == False`` keep ``R_fixed``'s values.
+
+    ``pattern`` is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has it.
+    """
     d, m = graph.dimension, graph.m
     free = np.asarray(free, dtype=bool)
     Rt = np.swapaxes(graph.R, 1, 2)
     jacobian = np.concatenate([-Rt, np.broadcast_to(np.eye(d), (m, d, d))], axis=2)  # ∂/∂[X_i, X_j]
     weight = graph.kappa[:, None, None] * np.eye(d)
-    system = BlockSystem(graph.n, graph.i, graph.j, free, d)
+    system = BlockSystem(graph.n, graph.i, graph.j, free, d, pattern)
     H = system.hessian(jacobian, weight)
     # Residual at X_free = 0: the fixed ends' terms, −R̃ᵀX_i and X_j (each (d, d), columns = RHS).
     X_fixed = np.where(free[:, None, None], 0.0, np.swapaxes(np.asarray(R_fixed, dtype=np.float64), 1, 2))

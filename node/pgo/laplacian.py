@@ -14,25 +14,31 @@ import numpy as np
 import scipy.sparse as sp
 
 from swarmpose.pgo.linalg import SparseCholesky
-from swarmpose.problem.graph import incidence
+from swarmpose.pgo.linearise import BlockSystem
+from swarmpose.pgo.pattern import PosePattern
 
 
 class LaplacianSystem:
-    """Factorised ``A_fᵀWA_f`` for weights ``w`` and a boolean mask ``free`` of the n poses."""
+    """Factorised ``A_fᵀWA_f`` for weights ``w`` and a boolean mask ``free`` of the n poses.
 
-    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray, free: np.ndarray) -> None:
+    Built on the graph's :class:`~swarmpose.pgo.pattern.PosePattern` (``pattern``, when the caller
+    has it): with one scalar unknown a pose and ``J_k = [−1, 1]``, ``A_fᵀWA_f = Σ_k w_kJ_kᵀJ_k`` and
+    ``A_fᵀWc = Σ_k J_kᵀw_kc_k`` are :class:`~swarmpose.pgo.linearise.BlockSystem` sums.
+    """
+
+    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray, free: np.ndarray,
+                 pattern: PosePattern | None = None) -> None:
         self.free = np.asarray(free, dtype=bool)
-        A = incidence(n, i, j, anchor=None).tocsc()
-        self._A_free = A[:, self.free].tocsr()
-        self._A_fixed = A[:, ~self.free].tocsr()
-        self._weights = np.asarray(weights, dtype=np.float64)
-        self._At_W = (self._A_free.T @ sp.diags(self._weights)).tocsr()
-        self.matrix = (self._At_W @ self._A_free).tocsc()
+        self._system = BlockSystem(n, i, j, self.free, 1, pattern)
+        self._i, self._j = np.asarray(i), np.asarray(j)
+        self._jacobian = np.broadcast_to(np.array([[-1.0, 1.0]]), (self._i.size, 1, 2))
+        self._weight = np.asarray(weights, dtype=np.float64)[:, None, None]
+        self.matrix = self._system.hessian(self._jacobian, self._weight)
         self.factor = SparseCholesky(self.matrix)
 
     def gram(self, weights: np.ndarray) -> sp.csr_matrix:
         """``A_fᵀ·diag(weights)·A_f`` with this system's incidence (e.g. ``AᵀΩ²A`` of (46))."""
-        return (self._A_free.T @ sp.diags(np.asarray(weights, dtype=np.float64)) @ self._A_free).tocsr()
+        return self._system.hessian(self._jacobian, np.asarray(weights, dtype=np.float64)[:, None, None])
 
     def solve(self, c: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         """Least-squares values of the free poses, ``(n_free, k)``, for targets ``c`` ``(m, k)``.
@@ -42,5 +48,8 @@ class LaplacianSystem:
         """
         c = np.asarray(c, dtype=np.float64)
         if x is not None:
-            c = c - self._A_fixed @ np.asarray(x, dtype=np.float64)[~self.free]
-        return self.factor.solve(self._At_W @ c)
+            x = np.asarray(x, dtype=np.float64)
+            fixed = np.where(self.free.reshape((-1,) + (1,) * (x.ndim - 1)), 0.0, x)
+            c = c - (fixed[self._j] - fixed[self._i])  # c − A_F·x_F
+        residual = c[:, None, :] if c.ndim == 2 else c[:, None]
+        return self.factor.solve(self._system.gradient(self._jacobian, self._weight, residual))

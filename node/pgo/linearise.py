@@ -46,6 +46,7 @@ import scipy.sparse as sp
 
 from swarmpose.geometry.rotation import cross, rotate_vector_frame, rotation_dim, s_vector, skew_jacobian
 from swarmpose.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.problem.graph import PoseGraph
 
 # Lever arms of the δ_i columns of the translation rows (module docstring).
@@ -106,42 +107,41 @@ class BlockSystem:
 
     Built once per graph and free set (the pattern does not change between iterations); each
     :meth:`assemble` then only sums block values with ``np.bincount`` — no loop over edges.
-    Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.
+    Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.  ``pattern``
+    is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for the same free set, when the
+    caller has it (one solve shares it between its systems); each of its entries becomes a
+    ``block × block`` block here.
     """
 
-    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int) -> None:
-        free = np.asarray(free, dtype=bool)
+    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int,
+                 pattern: PosePattern | None = None) -> None:
+        pat = PosePattern(n, i, j, free) if pattern is None else pattern
+        self.pattern = pat
         self.block = block
-        self.free = np.flatnonzero(free)
-        self.column = np.full(n, -1, dtype=np.int64)
-        self.column[self.free] = np.arange(self.free.size)
-        nf = self.free.size
-        self.size = nf * block
-        ci, cj = self.column[i], self.column[j]
-        # Block (a, c) of edge k, a, c ∈ {i, j}: rows/cols of the four b×b blocks of J_kᵀW_kJ_k.
-        rows = np.stack([ci, ci, cj, cj], axis=1)
-        cols = np.stack([ci, cj, ci, cj], axis=1)
-        keep = (rows >= 0) & (cols >= 0)
-        self._block_keep = keep
-        keys = rows[keep] * nf + cols[keep]
-        unique, inverse = np.unique(keys, return_inverse=True)
+        self.free = pat.free
+        self.column = pat.column
+        self.size = pat.size * block
         bb = block * block
-        self._scatter = (inverse[:, None] * bb + np.arange(bb)).ravel()
-        self._nblocks = unique.size
-        brow, bcol = unique // nf, unique % nf
-        indptr = np.searchsorted(brow, np.arange(nf + 1))
+        m = pat.ci.size
+        # Element (k, p, a, q, c) of J_kᵀW_kJ_k (m, 2b, 2b), p, q ∈ {i, j}, is summed into element
+        # (a, c) of the pattern block of (p, q) — or into a spare last bin when p or q is fixed —
+        # so np.bincount reads the per-measurement products as they are, without a copy.
+        target = np.full((m, 4), pat.entries, dtype=np.int64)
+        target[pat.keep] = pat.slot
+        inner = np.arange(block)[:, None, None] * block + np.arange(block)
+        self._scatter = (target.reshape(m, 2, 1, 2, 1) * bb + inner.reshape(1, 1, block, 1, block)).ravel()
+        self._nblocks = pat.entries
         # Map the BSR block data (flattened) onto CSR order, once.
         probe = sp.bsr_matrix(
-            (np.arange(1, unique.size * bb + 1, dtype=np.float64).reshape(-1, block, block), bcol, indptr),
+            (np.arange(1, pat.entries * bb + 1, dtype=np.float64).reshape(-1, block, block), pat.col, pat.indptr),
             shape=(self.size, self.size),
         ).tocsr()
         self._perm = probe.data.astype(np.int64) - 1
         self._indices = probe.indices.astype(np.int32)
         self._indptr = probe.indptr.astype(np.int32)
-        # Gradient scatter: the i-half and j-half of J_kᵀW_kr_k onto free poses.
-        self._grad_keep = np.stack([ci >= 0, cj >= 0], axis=1)
-        ends = np.stack([ci, cj], axis=1)[self._grad_keep]
-        self._grad_scatter = (ends[:, None] * block + np.arange(block)).ravel()
+        # Gradient scatter: element (k, p, a, ·) of J_kᵀW_kr_k onto unknown a of end p, or a spare bin.
+        ends = np.stack([pat.ci, pat.cj], axis=1)[:, :, None]
+        self._grad_scatter = np.where(ends >= 0, ends * block + np.arange(block), self.size).ravel()
 
     def hessian(self, jacobian: np.ndarray, weight: np.ndarray) -> sp.csr_matrix:
         """``H = Σ_k J_kᵀW_kJ_k`` over the free poses (symmetric, CSR); J ``(m, b', 2b)``."""
@@ -157,19 +157,22 @@ class BlockSystem:
         WJ = lin.weight @ lin.jacobian
         return self._hessian(lin.jacobian, WJ), self._gradient(WJ, lin.residual)
 
+    def matrix(self, blocks: np.ndarray) -> sp.csr_matrix:
+        """The CSR matrix whose blocks, in the pattern's entry order, are ``blocks`` (flattened
+        ``(entries, b, b)``, row-major within a block)."""
+        return sp.csr_matrix((blocks.ravel()[self._perm], self._indices, self._indptr), shape=(self.size, self.size))
+
     def _hessian(self, J: np.ndarray, WJ: np.ndarray) -> sp.csr_matrix:
         b = self.block
         Hk = np.swapaxes(J, 1, 2) @ WJ  # (m, 2b, 2b)
-        blocks = Hk.reshape(-1, 2, b, 2, b).transpose(0, 1, 3, 2, 4).reshape(-1, 4, b, b)
-        data = np.bincount(self._scatter, weights=blocks[self._block_keep].ravel(), minlength=self._nblocks * b * b)
-        return sp.csr_matrix((data[self._perm], self._indices, self._indptr), shape=(self.size, self.size))
+        data = np.bincount(self._scatter, weights=Hk.ravel(), minlength=self._nblocks * b * b + 1)
+        return self.matrix(data[: self._nblocks * b * b])
 
     def _gradient(self, WJ: np.ndarray, residual: np.ndarray) -> np.ndarray:
-        b = self.block
         res = residual if residual.ndim == 3 else residual[:, :, None]
         gk = np.swapaxes(WJ, 1, 2) @ res  # (m, 2b, q)
         q = gk.shape[2]
-        halves = gk.reshape(-1, 2, b, q)[self._grad_keep]  # (kept ends, b, q)
         scatter = (self._grad_scatter[:, None] * q + np.arange(q)).ravel()
-        g = np.bincount(scatter, weights=halves.ravel(), minlength=self.size * q).reshape(self.size, q)
+        g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
+        g = g.reshape(self.size, q)
         return g if residual.ndim == 3 else g[:, 0]

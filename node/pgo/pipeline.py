@@ -18,6 +18,7 @@ from swarmpose.pgo.chordal import chordal_rotations, positions
 from swarmpose.pgo.cost import FULL, ISOTROPIC, CostParts, objective, sesync_cost
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linearise import LEVER_ESTIMATE
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.pgo.ps import COST_THRESHOLD, pose_synchronisation
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS, rotation_synchronisation
 from swarmpose.problem.graph import PoseGraph
@@ -99,6 +100,16 @@ def check_full_information(graph: PoseGraph, source: str | None = None) -> None:
                              f"{smallest[k]:.3g}) and {hint} positive-definite ones; {default}")
 
 
+def _initial_poses(graph: PoseGraph, init: str, anchor: Anchor, pattern: PosePattern,
+                   translations: LaplacianSystem) -> tuple[np.ndarray, np.ndarray]:
+    """``(R, t)`` to start from: chordal rotations and their positions (13), or the anchor's values
+    (the file's VERTEX lines)."""
+    if init != "chordal":
+        return anchor.R.copy(), anchor.t.copy()
+    R = chordal_rotations(graph, anchor.R, anchor.free, pattern)
+    return R, positions(graph, R, anchor.t, anchor.free, translations)
+
+
 def solve(
     graph: PoseGraph,
     method: str = "rs+ps",
@@ -120,19 +131,16 @@ def solve(
     start = time.perf_counter()
     graph.check_connected(source)
     anchor = anchor_of(graph)
-    translations = LaplacianSystem(graph.n, graph.i, graph.j, graph.tau, anchor.free)
-    if init == "chordal":
-        R = chordal_rotations(graph, anchor.R, anchor.free)
-        t = positions(graph, R, anchor.t, anchor.free, translations)
-    else:
-        R, t = anchor.R.copy(), anchor.t.copy()
+    pattern = PosePattern(graph.n, graph.i, graph.j, anchor.free)
+    translations = LaplacianSystem(graph.n, graph.i, graph.j, graph.tau, anchor.free, pattern)
+    R, t = _initial_poses(graph, init, anchor, pattern, translations)
     initial_cost = objective(graph, t, R, information)
     times = {"init": time.perf_counter() - start, "rs": 0.0, "ps": 0.0}
     iterations = {"rs": 0, "ps": 0}
     converged = True
     if method in ("rs", "rs+ps"):
         mark = time.perf_counter()
-        rs = rotation_synchronisation(graph, R, anchor.free, delta_threshold, max_iterations)
+        rs = rotation_synchronisation(graph, R, anchor.free, delta_threshold, max_iterations, pattern)
         R = rs.R
         t = positions(graph, R, anchor.t, anchor.free, translations)
         iterations["rs"], converged = rs.iterations, rs.converged
@@ -140,20 +148,22 @@ def solve(
     if method in ("rs+ps", "ps"):
         mark = time.perf_counter()
         ps = pose_synchronisation(
-            graph, t, R, anchor.free, information, delta_threshold, cost_threshold, max_iterations, lever, translations
+            graph, t, R, anchor.free, information, delta_threshold, cost_threshold, max_iterations, lever,
+            translations, pattern,
         )
         t, R = ps.t, ps.R
         iterations["ps"], converged = ps.iterations, converged and ps.converged
         times["ps"] = time.perf_counter() - mark
     times["total"] = time.perf_counter() - start
+    cost = objective(graph, t, R, information)
     return Solution(
         method=method,
         init=init,
         information=information,
         t=t,
         R=R,
-        cost=objective(graph, t, R, information),
-        sesync=sesync_cost(graph, t, R),
+        cost=cost,
+        sesync=cost if information == ISOTROPIC else sesync_cost(graph, t, R),
         initial_cost=initial_cost,
         iterations=iterations,
         converged=converged,

@@ -29,6 +29,7 @@ from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.problem.graph import PoseGraph
 
@@ -60,16 +61,18 @@ def pose_synchronisation(
     max_iterations: int = MAX_ITERATIONS,
     lever: str = LEVER_ESTIMATE,
     positions_system: LaplacianSystem | None = None,
+    pattern: PosePattern | None = None,
 ) -> PSResult:
     """Algorithm 2 from ``(t0, R0)``; poses with ``free == False`` stay where they are.
 
     ``lever`` selects the linearisation of the translation term (:mod:`swarmpose.pgo.linearise`);
-    ``positions_system`` is the factorised τ-Laplacian of (13), when the caller has it.
+    ``positions_system`` is the factorised τ-Laplacian of (13) and ``pattern`` the graph's
+    :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has them.
     """
     free = np.asarray(free, dtype=bool)
     d = graph.dimension
     block = d + rotation_dim(d)
-    system = BlockSystem(graph.n, graph.i, graph.j, free, block)
+    system = BlockSystem(graph.n, graph.i, graph.j, free, block, pattern)
     t = np.array(t0, dtype=np.float64, copy=True)
     R = np.array(R0, dtype=np.float64, copy=True)
     costs = [objective(graph, t, R, information).total]

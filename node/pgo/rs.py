@@ -18,6 +18,7 @@ import numpy as np
 from swarmpose.geometry.rotation import retract, s_vector
 from swarmpose.pgo.cost import measurement_frames
 from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.problem.graph import PoseGraph
 
 # §VIII: δ_th = 1e-7 and itr_max = 100 for RS and PS.
@@ -41,13 +42,15 @@ def rotation_synchronisation(
     free: np.ndarray,
     delta_threshold: float = DELTA_THRESHOLD,
     max_iterations: int = MAX_ITERATIONS,
+    pattern: PosePattern | None = None,
 ) -> RSResult:
     """Algorithm 1 from ``R0``; poses with ``free == False`` (the anchor) do not move.
 
     Stops when ``max_i ‖δ_i‖ ≤ delta_threshold`` (converged) or after ``max_iterations`` steps.
+    ``pattern`` is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has it.
     """
     free = np.asarray(free, dtype=bool)
-    system = LaplacianSystem(graph.n, graph.i, graph.j, graph.kappa, free)
+    system = LaplacianSystem(graph.n, graph.i, graph.j, graph.kappa, free, pattern)
     R = np.array(R0, dtype=np.float64, copy=True)
     delta = np.zeros((graph.n, s_vector(R[:1]).shape[-1]))
     max_delta = np.inf
