@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 import scipy.sparse as sp
+from hypothesis import given
+from hypothesis import strategies as st
 
 from swarmpose.errors import DisconnectedGraphError
 from swarmpose.problem import graph as G
@@ -102,6 +104,21 @@ def test_disconnected_graph_error_names_the_components():
     with pytest.raises(DisconnectedGraphError, match=r"^measurement graph is disconnected: 3 components "
                        r"\(\{0, 1, 2, 3, 4\}; \{5\}; \{6\}\)$"):
         make_graph(n=7).check_connected()  # two isolated vertices
+
+
+@given(st.integers(1, 12).flatmap(lambda n: st.tuples(
+    st.just(n), st.lists(st.tuples(st.integers(0, n - 1), st.integers(0, n - 1)), max_size=20))))
+def test_check_connected_agrees_with_the_components(case: tuple[int, list[tuple[int, int]]]) -> None:
+    """The directed, weakly connected count of check_connected against the undirected components,
+    for any direction, repeat and self-loop of the measurements."""
+    n, edges = case
+    i = np.array([a for a, _ in edges], dtype=np.int64)
+    j = np.array([b for _, b in edges], dtype=np.int64)
+    if len(G.components(n, i, j)) == 1:
+        G.check_connected(n, i, j)
+    else:
+        with pytest.raises(DisconnectedGraphError):
+            G.check_connected(n, i, j)
 
 
 def test_disconnected_error_abbreviates_big_and_many_components():

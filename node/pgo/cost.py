@@ -46,9 +46,12 @@ def translation_residuals(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> np.
 
 def sesync_cost(graph: PoseGraph, t: np.ndarray, R: np.ndarray) -> CostParts:
     """f of the module docstring and its rotation and translation parts."""
-    rot_res = R[graph.j] - measurement_frames(graph, R)
+    return sesync_parts(graph, R[graph.j] - measurement_frames(graph, R), translation_residuals(graph, t, R))
+
+
+def sesync_parts(graph: PoseGraph, rot_res: np.ndarray, tr_res: np.ndarray) -> CostParts:
+    """f from its residuals ``R_j − R_iR̃_k`` ``(m, d, d)`` and ``t_j − t_i − R_it̃_k`` ``(m, d)``."""
     rotation = float(np.dot(graph.kappa, np.einsum("kab,kab->k", rot_res, rot_res)))
-    tr_res = translation_residuals(graph, t, R)
     translation = float(np.dot(graph.tau, np.einsum("ka,ka->k", tr_res, tr_res)))
     return CostParts(rotation + translation, rotation, translation)
 

@@ -3,12 +3,18 @@
 Every solver here reduces to SPD normal equations: reduced Laplacians (RS (21)–(22), positions
 (13), ā (46)/(47)), the chordal system, and the PS system (56).  The PS pattern is fixed over
 the iterations, so its symbolic analysis (fill-reducing ordering, supernodes) is done once and
-only the numeric factorisation is repeated.  CHOLMOD's default, supernodal LLᵀ (BLAS-3 kernels
-on dense supernodes), is kept over the simplicial LDLᵀ.  ``docs/solvers.md`` has the measurements
-behind that and behind the choice of CHOLMOD (cvxopt's wheel, supernodal) over cholespy, SuperLU, QDLDL and PARDISO.
+only the numeric factorisation is repeated.  CHOLMOD chooses between its supernodal LLᵀ (BLAS-3
+kernels on dense supernodes) and the simplicial LDLᵀ from the analysis (``CHOLMOD_AUTO``: supernodal
+when the factorisation does at least 40 flops per factor entry), where cvxopt would always take the
+supernodal one: the reduced Laplacians and the systems of small 2-D graphs are too sparse for
+supernodes to pay.  ``docs/solvers.md`` has the measurements behind that and behind the choice of
+CHOLMOD (cvxopt's wheel) over cholespy, SuperLU, QDLDL and PARDISO.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import cvxopt
 import cvxopt.amd as amd
@@ -18,9 +24,24 @@ import scipy.sparse as sp
 
 from swarmpose.errors import SwarmposeError
 
+# cholmod.options["supernodal"]: CHOLMOD_AUTO (cvxopt's default is CHOLMOD_SUPERNODAL, 2).
+AUTO = 1
+
 
 class NotPositiveDefiniteError(SwarmposeError):
     """The normal matrix is singular to working precision (e.g. a pose with no constraint)."""
+
+
+@contextmanager
+def _cholmod_options(**values: int) -> Iterator[None]:
+    """cvxopt's CHOLMOD options (a module-wide dict) set to ``values`` for the calls inside, then restored."""
+    saved = dict(cholmod.options)
+    cholmod.options.update(values)
+    try:
+        yield
+    finally:
+        cholmod.options.clear()
+        cholmod.options.update(saved)
 
 
 class SparseCholesky:
@@ -47,7 +68,8 @@ class SparseCholesky:
         )
         self._order = np.array(self._matrix.V, dtype=np.int64).ravel() - 1
         self._set_values(A.data)
-        self._factor = cholmod.symbolic(self._matrix)
+        with _cholmod_options(supernodal=AUTO):
+            self._factor = cholmod.symbolic(self._matrix)
         self._numeric()
 
     def _set_values(self, data: np.ndarray) -> None:
@@ -91,16 +113,12 @@ def explicit_factor(A: sp.spmatrix) -> tuple[sp.csc_matrix, np.ndarray]:
         (n, n),
     )
     p = amd.order(M)
-    saved = dict(cholmod.options)
-    cholmod.options["postorder"] = False
     try:
-        factor = cholmod.symbolic(M, p=p)
-        cholmod.numeric(M, factor)
+        with _cholmod_options(postorder=False):
+            factor = cholmod.symbolic(M, p=p)
+            cholmod.numeric(M, factor)
     except ArithmeticError:
         raise NotPositiveDefiniteError("matrix is not positive definite") from None
-    finally:
-        cholmod.options.clear()
-        cholmod.options.update(saved)
     colptr, rowind, values = (np.array(x).ravel() for x in cholmod.getfactor(factor).CCS)
     G = sp.csc_matrix((values, rowind.astype(np.int64), colptr.astype(np.int64)), shape=(n, n))
     G.sort_indices()

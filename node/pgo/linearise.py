@@ -162,17 +162,24 @@ class BlockSystem:
         ``(entries, b, b)``, row-major within a block)."""
         return sp.csr_matrix((blocks.ravel()[self._perm], self._indices, self._indptr), shape=(self.size, self.size))
 
-    def _hessian(self, J: np.ndarray, WJ: np.ndarray) -> sp.csr_matrix:
+    def sum_hessian(self, Hk: np.ndarray) -> sp.csr_matrix:
+        """``H = Σ_k H_k`` over the free poses from per-measurement ``H_k`` ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
         b = self.block
-        Hk = np.swapaxes(J, 1, 2) @ WJ  # (m, 2b, 2b)
         data = np.bincount(self._scatter, weights=Hk.ravel(), minlength=self._nblocks * b * b + 1)
         return self.matrix(data[: self._nblocks * b * b])
+
+    def sum_gradient(self, gk: np.ndarray) -> np.ndarray:
+        """``g = Σ_k g_k`` over the free poses from per-measurement ``g_k`` ``(m, 2b)`` → ``(size,)``,
+        or ``(m, 2b, q)`` → ``(size, q)``."""
+        q = gk.shape[2] if gk.ndim == 3 else 1
+        scatter = self._grad_scatter if q == 1 else (self._grad_scatter[:, None] * q + np.arange(q)).ravel()
+        g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
+        return g.reshape(self.size, q) if gk.ndim == 3 else g
+
+    def _hessian(self, J: np.ndarray, WJ: np.ndarray) -> sp.csr_matrix:
+        return self.sum_hessian(np.swapaxes(J, 1, 2) @ WJ)
 
     def _gradient(self, WJ: np.ndarray, residual: np.ndarray) -> np.ndarray:
         res = residual if residual.ndim == 3 else residual[:, :, None]
         gk = np.swapaxes(WJ, 1, 2) @ res  # (m, 2b, q)
-        q = gk.shape[2]
-        scatter = (self._grad_scatter[:, None] * q + np.arange(q)).ravel()
-        g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
-        g = g.reshape(self.size, q)
-        return g if residual.ndim == 3 else g[:, 0]
+        return self.sum_gradient(gk if residual.ndim == 3 else gk[:, :, 0])

@@ -22,10 +22,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.chordal import positions
 from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
+from swarmpose.pgo.isotropic import Evaluation, IsotropicSystem
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
@@ -73,31 +75,48 @@ def pose_synchronisation(
     d = graph.dimension
     block = d + rotation_dim(d)
     system = BlockSystem(graph.n, graph.i, graph.j, free, block, pattern)
-    t = np.array(t0, dtype=np.float64, copy=True)
-    R = np.array(R0, dtype=np.float64, copy=True)
-    costs = [objective(graph, t, R, information).total]
+    model: IsotropicSystem | _Linearised = (
+        IsotropicSystem(graph, system, lever)
+        if information == ISOTROPIC
+        else _Linearised(graph, system, information, lever)
+    )
+    at = model.evaluate(np.array(t0, dtype=np.float64, copy=True), np.array(R0, dtype=np.float64, copy=True))
+    costs = [at.cost]
     step = np.zeros((graph.n, block))
     factor: SparseCholesky | None = None
     converged = False
     while len(costs) - 1 < max_iterations and not converged:
-        H, g = system.assemble(linearise(graph, t, R, information, lever))
+        H, g = model.normal_equations(at)
         factor = SparseCholesky(H) if factor is None else factor.refactor(H)
         step[free] = -factor.solve(g).reshape(-1, block)
         for _ in range(MAX_HALVINGS + 1):
-            t_new, R_new = t + step[:, :d], retract(R, step[:, d:])
-            cost = objective(graph, t_new, R_new, information).total
-            if cost <= costs[-1]:
+            trial = model.evaluate(at.t + step[:, :d], retract(at.R, step[:, d:]))
+            if trial.cost <= costs[-1]:
                 break
             step *= 0.5
         else:  # no decrease along the direction at working precision: a stationary point
             converged = True
             break
-        t, R = t_new, R_new
-        costs.append(cost)
+        at = trial
+        costs.append(trial.cost)
         max_delta = float(np.max(np.linalg.norm(step[:, d:], axis=1)))
         change = (costs[-2] - costs[-1]) / max(costs[-1], np.finfo(float).tiny)
         converged = max_delta <= delta_threshold or change <= cost_threshold
+    t, R = at.t, at.R
     if information != FULL:
         t = positions(graph, R, t, free, positions_system)
         costs[-1] = objective(graph, t, R, information).total
     return PSResult(t, R, len(costs) - 1, converged, tuple(costs))
+
+
+class _Linearised:
+    """The normal equations of any objective through :func:`linearise` (the full-information F)."""
+
+    def __init__(self, graph: PoseGraph, system: BlockSystem, information: str, lever: str) -> None:
+        self._graph, self._system, self._information, self._lever = graph, system, information, lever
+
+    def evaluate(self, t: np.ndarray, R: np.ndarray) -> Evaluation:
+        return Evaluation(t, R, objective(self._graph, t, R, self._information).total)
+
+    def normal_equations(self, at: Evaluation) -> tuple[sp.csr_matrix, np.ndarray]:
+        return self._system.assemble(linearise(self._graph, at.t, at.R, self._information, self._lever))
