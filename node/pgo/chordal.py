@@ -39,7 +39,7 @@ def chordal_rotations(graph: PoseGraph, R_fixed: np.ndarray, free: np.ndarray,
     X_fixed = np.where(free[:, None, None], 0.0, np.swapaxes(np.asarray(R_fixed, dtype=np.float64), 1, 2))
     residual = X_fixed[graph.j] - Rt @ X_fixed[graph.i]
     g = system.gradient(jacobian, weight, residual)
-    X = -SparseCholesky(H).solve(g)
+    X = -SparseCholesky(H, auto=True).solve(g)
     R = np.array(R_fixed, dtype=np.float64, copy=True)
     R[free] = np.swapaxes(X.reshape(-1, d, d), 1, 2)
     R[free] = project(R[free])

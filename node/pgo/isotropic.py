@@ -23,7 +23,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from swarmpose.geometry.rotation import cross, rotation_dim, s_vector
 from swarmpose.pgo.cost import sesync_parts
@@ -66,8 +65,9 @@ class IsotropicSystem:
         cost = sesync_parts(g, R_j - frames, r_t).total
         return Evaluation(t, R, cost, (frames, R_j, difference if self._lever == LEVER_ESTIMATE else rotated, r_t))
 
-    def normal_equations(self, at: Evaluation) -> tuple[sp.csr_matrix, np.ndarray]:
-        """``(H, g)`` of the module docstring at an evaluated estimate; the step is ``−H⁻¹g``."""
+    def normal_equations(self, at: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """``(H, g)`` of the module docstring at an evaluated estimate, H as its CSR values on the
+        system's structure; the step is ``−H⁻¹g``."""
         frames, R_j, arm, r_t = at.reuse
         d, b = self._d, self._b
         r_r = -s_vector(frames @ np.swapaxes(R_j, 1, 2))

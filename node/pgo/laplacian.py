@@ -31,14 +31,24 @@ class LaplacianSystem:
         self.free = np.asarray(free, dtype=bool)
         self._system = BlockSystem(n, i, j, self.free, 1, pattern)
         self._i, self._j = np.asarray(i), np.asarray(j)
-        self._jacobian = np.broadcast_to(np.array([[-1.0, 1.0]]), (self._i.size, 1, 2))
-        self._weight = np.asarray(weights, dtype=np.float64)[:, None, None]
-        self.matrix = self._system.hessian(self._jacobian, self._weight)
-        self.factor = SparseCholesky(self.matrix)
+        w = np.asarray(weights, dtype=np.float64)
+        self._wJ = w[:, None] * np.array([-1.0, 1.0])  # w_k·J_k, (m, 2)
+        self._data = self._system.sum_hessian(self._gram_blocks(w))
+        self.factor = SparseCholesky.from_csr(self._system.indptr, self._system.indices, self._data, auto=True)
+
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        """``A_fᵀWA_f`` (CSR)."""
+        return self._system.csr(self._data)
+
+    @staticmethod
+    def _gram_blocks(w: np.ndarray) -> np.ndarray:
+        """``w_kJ_kᵀJ_k = w_k·[[1, −1], [−1, 1]]`` for every measurement, ``(m, 2, 2)``."""
+        return w[:, None, None] * np.array([[1.0, -1.0], [-1.0, 1.0]])
 
     def gram(self, weights: np.ndarray) -> sp.csr_matrix:
         """``A_fᵀ·diag(weights)·A_f`` with this system's incidence (e.g. ``AᵀΩ²A`` of (46))."""
-        return self._system.hessian(self._jacobian, np.asarray(weights, dtype=np.float64)[:, None, None])
+        return self._system.csr(self._system.sum_hessian(self._gram_blocks(np.asarray(weights, dtype=np.float64))))
 
     def solve(self, c: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         """Least-squares values of the free poses, ``(n_free, k)``, for targets ``c`` ``(m, k)``.
@@ -51,5 +61,5 @@ class LaplacianSystem:
             x = np.asarray(x, dtype=np.float64)
             fixed = np.where(self.free.reshape((-1,) + (1,) * (x.ndim - 1)), 0.0, x)
             c = c - (fixed[self._j] - fixed[self._i])  # c − A_F·x_F
-        residual = c[:, None, :] if c.ndim == 2 else c[:, None]
-        return self.factor.solve(self._system.gradient(self._jacobian, self._weight, residual))
+        gk = self._wJ[:, :, None] * c[:, None, :] if c.ndim == 2 else self._wJ * c[:, None]
+        return self.factor.solve(self._system.sum_gradient(gk))

@@ -3,12 +3,13 @@
 Every solver here reduces to SPD normal equations: reduced Laplacians (RS (21)–(22), positions
 (13), ā (46)/(47)), the chordal system, and the PS system (56).  The PS pattern is fixed over
 the iterations, so its symbolic analysis (fill-reducing ordering, supernodes) is done once and
-only the numeric factorisation is repeated.  CHOLMOD chooses between its supernodal LLᵀ (BLAS-3
-kernels on dense supernodes) and the simplicial LDLᵀ from the analysis (``CHOLMOD_AUTO``: supernodal
-when the factorisation does at least 40 flops per factor entry), where cvxopt would always take the
-supernodal one: the reduced Laplacians and the systems of small 2-D graphs are too sparse for
-supernodes to pay.  ``docs/solvers.md`` has the measurements behind that and behind the choice of
-CHOLMOD (cvxopt's wheel) over cholespy, SuperLU, QDLDL and PARDISO.
+only the numeric factorisation is repeated.  The factorisation is CHOLMOD's supernodal LLᵀ (BLAS-3
+kernels on dense supernodes, cvxopt's default) or, with ``auto=True``, whichever of it and the
+simplicial LDLᵀ CHOLMOD's analysis picks (``CHOLMOD_AUTO``: supernodal when the factorisation does at
+least 40 flops per factor entry): the reduced Laplacians and the systems of small 2-D graphs are too
+sparse for supernodes to pay, and the centralized solvers, whose systems are positive definite by
+construction, let CHOLMOD choose.  ``docs/solvers.md`` has the measurements behind that and behind
+the choice of CHOLMOD (cvxopt's wheel) over cholespy, SuperLU, QDLDL and PARDISO.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ import scipy.sparse as sp
 
 from swarmpose.errors import SwarmposeError
 
-# cholmod.options["supernodal"]: CHOLMOD_AUTO (cvxopt's default is CHOLMOD_SUPERNODAL, 2).
-AUTO = 1
+# cholmod.options["supernodal"]: CHOLMOD_AUTO and CHOLMOD_SUPERNODAL (cvxopt's default).
+AUTO, SUPERNODAL = 1, 2
 
 
 class NotPositiveDefiniteError(SwarmposeError):
@@ -52,28 +53,36 @@ class SparseCholesky:
     (``indptr``/``indices``) and repeats the numeric factorisation only, reusing the ordering
     (CHOLMOD's AMD) and the supernodes; the values are copied into the existing CHOLMOD matrix
     through a permutation computed once, which avoids rebuilding it from triplets.
+    :meth:`from_csr` and :meth:`refactor_data` take the CSR arrays themselves (no scipy matrix);
+    ``auto`` lets CHOLMOD choose a simplicial factorisation (module docstring).
     """
 
-    def __init__(self, A: sp.spmatrix) -> None:
+    def __init__(self, A: sp.spmatrix, auto: bool = False) -> None:
         A = sp.csr_matrix(A)
-        self.n = A.shape[0]
-        rows = np.repeat(np.arange(self.n), np.diff(A.indptr))
-        self._upper = A.indices >= rows
-        count = int(self._upper.sum())
+        self._analyse(A.indptr, A.indices, auto)
+        self.refactor_data(A.data)
+
+    @classmethod
+    def from_csr(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, auto: bool = False) -> SparseCholesky:
+        """The factorisation of the symmetric matrix with CSR arrays ``indptr``, ``indices``, ``data``."""
+        factor = cls.__new__(cls)
+        factor._analyse(indptr, indices, auto)
+        return factor.refactor_data(data)
+
+    def _analyse(self, indptr: np.ndarray, indices: np.ndarray, auto: bool) -> None:
+        """The CHOLMOD matrix of the upper triangle, the map from CSR values onto it, the symbolic analysis."""
+        self.n = len(indptr) - 1
+        rows = np.repeat(np.arange(self.n), np.diff(indptr))
+        upper = np.flatnonzero(indices >= rows)
         self._matrix = cvxopt.spmatrix(
-            cvxopt.matrix(np.arange(1.0, count + 1.0)),
-            cvxopt.matrix(A.indices[self._upper].astype(np.int64)),
-            cvxopt.matrix(rows[self._upper].astype(np.int64)),
+            cvxopt.matrix(np.arange(1.0, upper.size + 1.0)),
+            cvxopt.matrix(np.asarray(indices, dtype=np.int64)[upper]),
+            cvxopt.matrix(rows[upper]),
             (self.n, self.n),
         )
-        self._order = np.array(self._matrix.V, dtype=np.int64).ravel() - 1
-        self._set_values(A.data)
-        with _cholmod_options(supernodal=AUTO):
+        self._take = upper[np.array(self._matrix.V, dtype=np.int64).ravel() - 1]
+        with _cholmod_options(supernodal=AUTO if auto else SUPERNODAL):
             self._factor = cholmod.symbolic(self._matrix)
-        self._numeric()
-
-    def _set_values(self, data: np.ndarray) -> None:
-        self._matrix.V = cvxopt.matrix(np.ascontiguousarray(data[self._upper][self._order], dtype=np.float64))
 
     def _numeric(self) -> None:
         try:
@@ -85,7 +94,11 @@ class SparseCholesky:
 
     def refactor(self, A: sp.csr_matrix) -> SparseCholesky:
         """Numeric refactorisation of a matrix with the CSR structure given at construction."""
-        self._set_values(A.data)
+        return self.refactor_data(A.data)
+
+    def refactor_data(self, data: np.ndarray) -> SparseCholesky:
+        """Numeric (re)factorisation for the CSR values ``data`` of the structure given at construction."""
+        self._matrix.V = cvxopt.matrix(np.asarray(data, dtype=np.float64)[self._take])
         self._numeric()
         return self
 

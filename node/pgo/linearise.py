@@ -110,42 +110,24 @@ class BlockSystem:
     Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.  ``pattern``
     is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for the same free set, when the
     caller has it (one solve shares it between its systems); each of its entries becomes a
-    ``block × block`` block here.
+    ``block × block`` block here.  ``indptr``/``indices`` are the CSR structure of every matrix
+    assembled (with both triangles), for :meth:`SparseCholesky.from_csr
+    <swarmpose.pgo.linalg.SparseCholesky.from_csr>` on :meth:`sum_hessian`'s values.
     """
 
     def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int,
                  pattern: PosePattern | None = None) -> None:
-        pat = PosePattern(n, i, j, free) if pattern is None else pattern
-        self.pattern = pat
+        self.pattern = PosePattern(n, i, j, free) if pattern is None else pattern
+        self._maps = self.pattern.blocks(block)
         self.block = block
-        self.free = pat.free
-        self.column = pat.column
-        self.size = pat.size * block
-        bb = block * block
-        m = pat.ci.size
-        # Element (k, p, a, q, c) of J_kᵀW_kJ_k (m, 2b, 2b), p, q ∈ {i, j}, is summed into element
-        # (a, c) of the pattern block of (p, q) — or into a spare last bin when p or q is fixed —
-        # so np.bincount reads the per-measurement products as they are, without a copy.
-        target = np.full((m, 4), pat.entries, dtype=np.int64)
-        target[pat.keep] = pat.slot
-        inner = np.arange(block)[:, None, None] * block + np.arange(block)
-        self._scatter = (target.reshape(m, 2, 1, 2, 1) * bb + inner.reshape(1, 1, block, 1, block)).ravel()
-        self._nblocks = pat.entries
-        # Map the BSR block data (flattened) onto CSR order, once.
-        probe = sp.bsr_matrix(
-            (np.arange(1, pat.entries * bb + 1, dtype=np.float64).reshape(-1, block, block), pat.col, pat.indptr),
-            shape=(self.size, self.size),
-        ).tocsr()
-        self._perm = probe.data.astype(np.int64) - 1
-        self._indices = probe.indices.astype(np.int32)
-        self._indptr = probe.indptr.astype(np.int32)
-        # Gradient scatter: element (k, p, a, ·) of J_kᵀW_kr_k onto unknown a of end p, or a spare bin.
-        ends = np.stack([pat.ci, pat.cj], axis=1)[:, :, None]
-        self._grad_scatter = np.where(ends >= 0, ends * block + np.arange(block), self.size).ravel()
+        self.free = self.pattern.free
+        self.column = self.pattern.column
+        self.size = self._maps.size
+        self.indptr, self.indices = self._maps.indptr, self._maps.indices
 
     def hessian(self, jacobian: np.ndarray, weight: np.ndarray) -> sp.csr_matrix:
         """``H = Σ_k J_kᵀW_kJ_k`` over the free poses (symmetric, CSR); J ``(m, b', 2b)``."""
-        return self._hessian(jacobian, weight @ jacobian)
+        return self.csr(self.sum_hessian(np.swapaxes(jacobian, 1, 2) @ (weight @ jacobian)))
 
     def gradient(self, jacobian: np.ndarray, weight: np.ndarray, residual: np.ndarray) -> np.ndarray:
         """``g = Σ_k J_kᵀW_kr_k`` over the free poses: ``(size,)``, or ``(size, q)`` for
@@ -155,29 +137,28 @@ class BlockSystem:
     def assemble(self, lin: Linearisation) -> tuple[sp.csr_matrix, np.ndarray]:
         """The Gauss–Newton normal equations ``(H, g)`` of a linearisation; the step is ``−H⁻¹g``."""
         WJ = lin.weight @ lin.jacobian
-        return self._hessian(lin.jacobian, WJ), self._gradient(WJ, lin.residual)
+        return self.csr(self.sum_hessian(np.swapaxes(lin.jacobian, 1, 2) @ WJ)), self._gradient(WJ, lin.residual)
 
-    def matrix(self, blocks: np.ndarray) -> sp.csr_matrix:
-        """The CSR matrix whose blocks, in the pattern's entry order, are ``blocks`` (flattened
-        ``(entries, b, b)``, row-major within a block)."""
-        return sp.csr_matrix((blocks.ravel()[self._perm], self._indices, self._indptr), shape=(self.size, self.size))
+    def csr(self, data: np.ndarray) -> sp.csr_matrix:
+        """The matrix of this pattern with CSR values ``data``."""
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
 
-    def sum_hessian(self, Hk: np.ndarray) -> sp.csr_matrix:
-        """``H = Σ_k H_k`` over the free poses from per-measurement ``H_k`` ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
-        b = self.block
-        data = np.bincount(self._scatter, weights=Hk.ravel(), minlength=self._nblocks * b * b + 1)
-        return self.matrix(data[: self._nblocks * b * b])
+    def sum_hessian(self, Hk: np.ndarray) -> np.ndarray:
+        """The CSR values of ``H = Σ_k H_k`` over the free poses, from per-measurement ``H_k``
+        ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
+        maps = self._maps
+        bins = self.pattern.entries * self.block * self.block
+        return np.bincount(maps.scatter, weights=Hk.ravel(), minlength=bins + 1)[maps.order]
 
     def sum_gradient(self, gk: np.ndarray) -> np.ndarray:
         """``g = Σ_k g_k`` over the free poses from per-measurement ``g_k`` ``(m, 2b)`` → ``(size,)``,
         or ``(m, 2b, q)`` → ``(size, q)``."""
         q = gk.shape[2] if gk.ndim == 3 else 1
-        scatter = self._grad_scatter if q == 1 else (self._grad_scatter[:, None] * q + np.arange(q)).ravel()
+        scatter = self._maps.gradient_scatter
+        if q > 1:
+            scatter = (scatter[:, None] * q + np.arange(q)).ravel()
         g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
         return g.reshape(self.size, q) if gk.ndim == 3 else g
-
-    def _hessian(self, J: np.ndarray, WJ: np.ndarray) -> sp.csr_matrix:
-        return self.sum_hessian(np.swapaxes(J, 1, 2) @ WJ)
 
     def _gradient(self, WJ: np.ndarray, residual: np.ndarray) -> np.ndarray:
         res = residual if residual.ndim == 3 else residual[:, :, None]

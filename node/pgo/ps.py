@@ -22,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.chordal import positions
@@ -87,7 +86,10 @@ def pose_synchronisation(
     converged = False
     while len(costs) - 1 < max_iterations and not converged:
         H, g = model.normal_equations(at)
-        factor = SparseCholesky(H) if factor is None else factor.refactor(H)
+        if factor is None:
+            factor = SparseCholesky.from_csr(system.indptr, system.indices, H, auto=True)
+        else:
+            factor.refactor_data(H)
         step[free] = -factor.solve(g).reshape(-1, block)
         for _ in range(MAX_HALVINGS + 1):
             trial = model.evaluate(at.t + step[:, :d], retract(at.R, step[:, d:]))
@@ -116,7 +118,10 @@ class _Linearised:
         self._graph, self._system, self._information, self._lever = graph, system, information, lever
 
     def evaluate(self, t: np.ndarray, R: np.ndarray) -> Evaluation:
+        """The objective at ``(t, R)``; nothing to reuse."""
         return Evaluation(t, R, objective(self._graph, t, R, self._information).total)
 
-    def normal_equations(self, at: Evaluation) -> tuple[sp.csr_matrix, np.ndarray]:
-        return self._system.assemble(linearise(self._graph, at.t, at.R, self._information, self._lever))
+    def normal_equations(self, at: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """H's CSR values and g (:meth:`IsotropicSystem.normal_equations`' form)."""
+        H, g = self._system.assemble(linearise(self._graph, at.t, at.R, self._information, self._lever))
+        return H.data, g
