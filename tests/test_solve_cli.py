@@ -130,11 +130,21 @@ def test_bench_solve_writes_json(run_cli: Callable[..., tuple[int, str, str]], t
     folder.mkdir()
     write_g2o(folder / "small.g2o", graph)
     report = tmp_path / "bench.json"
-    code, out, err = run_cli("bench", "solve", "--datasets", folder, "--repeats", "1", "--grid", "10", "--json", report)
+    code, out, err = run_cli("bench", "solve", "--datasets", folder, "--repeats", "1", "--grid", "10",
+                             "--lattices", "12", "--lattice-repeats", "2", "--json", report)
     assert code == 0, err
     data = json.loads(report.read_text())
     row = data["datasets"][0]
     assert row["file"] == "small.g2o" and row["rs+ps"]["cost"] <= row["chordal"]["cost"]
     assert data["structure_grid"]["n"] == 100
-    if data["gtsam"]:
-        assert row["rsps_cost_le_gtsam"] is True
+    assert [r["file"] for r in data["lattices"]] == ["lattice-2d-3x4", "lattice-3d-2x2x3"]
+    assert [(r["dimension"], r["n"], r["m"]) for r in data["lattices"]] == [(2, 12, 17), (3, 12, 20)]
+    assert data["lattice_repeats"] == 2 and len(data["load_average"]["start"]) == 3
+    for r in [row, *data["lattices"]]:
+        assert len(r["load_average"]) == 3 and r["rs+ps"]["cpu_s"] > 0
+        assert r["rs+ps"]["cost"] <= r["rs"]["cost"]
+        if data["gtsam"]:
+            assert r["rsps_cost_le_gtsam"] is True
+            assert r["ratio_cpu_rsps_over_gtsam"] == pytest.approx(r["rs+ps"]["cpu_s"] / r["gtsam"]["cpu_s"])
+    assert "lattice-3d-2x2x3" in out and "load average" in out
+    assert run_cli("bench", "solve", "--datasets", folder, "--lattices", "1")[0] == 2

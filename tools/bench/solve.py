@@ -9,13 +9,20 @@ as printed, once), and — when gtsam is installed — GTSAM's initialisation
 default parameters, each edge an isotropic noise model of precision 4κ on the rotation and 2τ on
 the translation (GTSAM then minimises approximately f; its result is evaluated in f).  Also the
 peak resident memory of each run and the time of ā (47), on every file and on a 100×100 grid
-(n = 10⁴).  Writes JSON with ``--json`` and prints a table.
+(n = 10⁴).  The same figures on generated lattice graphs of ``--lattices`` poses, 2-D and 3-D
+(:mod:`swarmpose.tools.scenarios.lattice`), timed ``--lattice-repeats`` times since they take
+milliseconds.  Every row also has the median CPU seconds of each method (``cpu_s``: the process's
+CPU time, which the other jobs of a shared machine disturb less than the wall time) and the
+machine's load average when it started (``load_average``: 1, 5, 15 min).  Writes JSON with
+``--json`` and prints a table.
 """
 
 from __future__ import annotations
 
+import argparse
 import functools
 import importlib.util
+import os
 import resource
 import statistics
 import time
@@ -37,6 +44,7 @@ from swarmpose.runtime.arguments import positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.formats.g2o import read_g2o
+from swarmpose.tools.scenarios.lattice import NOISE_R_DEG, NOISE_T, lattice, lattice_shape
 
 if TYPE_CHECKING:
     import gtsam  # optional: imported where used, when installed
@@ -57,6 +65,20 @@ PAPER_TABLE_II = {
     "torus3D.g2o": ("torus", 8, 27),
 }
 ACCURACY = 1e-6
+LATTICE_SIZES = (100, 250, 500, 1000)
+
+
+def pose_counts(text: str) -> tuple[int, ...]:
+    """``--lattices``: comma-separated pose counts ≥ 2, or ``none``."""
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        counts = tuple(int(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated pose counts or 'none', got {text!r}") from None
+    if not counts or min(counts) < 2:
+        raise argparse.ArgumentTypeError(f"expected pose counts of at least 2, got {text!r}")
+    return counts
 
 
 @dataclass(frozen=True)
@@ -67,6 +89,10 @@ class SolveBench:
     repeats: int = flag(3, "--repeats", "timed runs per method, median reported", parse=positive_int)
     no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
     grid: int = flag(100, "--grid", "side of the grid graph for the ā timing (100: n = 10⁴)", parse=positive_int)
+    lattices: tuple[int, ...] = flag(LATTICE_SIZES, "--lattices", "pose counts of the generated 2-D and 3-D lattice "
+                                     "graphs (comma-separated; none: no lattices)", metavar="N,N,…", parse=pose_counts)
+    lattice_repeats: int = flag(15, "--lattice-repeats", "timed runs per method on a lattice, median reported",
+                                parse=positive_int)
 
 
 def _peak_reset() -> bool:
@@ -91,8 +117,10 @@ def _memory_mib(field: str) -> float:
 
 def _interleaved(runs: dict[str, Callable[[], Any]], repeat: int) -> dict[str, tuple[Any, float, dict[str, float]]]:
     """Each run ``repeat`` times, round-robin (so a change of machine load hits all alike):
-    name → (last result, median wall seconds, {peak, before}: resident MiB of its first run)."""
+    name → (last result, median wall seconds, {peak, before: resident MiB of its first run,
+    cpu: median CPU seconds of the process})."""
     times: dict[str, list[float]] = {name: [] for name in runs}
+    cpu: dict[str, list[float]] = {name: [] for name in runs}
     results: dict[str, Any] = {}
     memory: dict[str, dict[str, float]] = {}
     for k in range(repeat):
@@ -100,12 +128,14 @@ def _interleaved(runs: dict[str, Callable[[], Any]], repeat: int) -> dict[str, t
             if k == 0:
                 before = _memory_mib("VmRSS")
                 _peak_reset()
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             results[name] = fn()
             times[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
             if k == 0:
                 memory[name] = {"peak": _memory_mib("VmHWM"), "before": before}
-    return {name: (results[name], statistics.median(times[name]), memory[name]) for name in runs}
+    return {name: (results[name], statistics.median(times[name]), {**memory[name], "cpu": statistics.median(cpu[name])})
+            for name in runs}
 
 
 def gtsam_problem(graph: PoseGraph) -> gtsam.NonlinearFactorGraph:
@@ -153,10 +183,28 @@ def bench_file(path: Path, repeat: int, use_gtsam: bool) -> dict[str, Any]:
     """All figures of one dataset."""
     start = time.perf_counter()
     graph = read_g2o(path)
-    row: dict[str, Any] = {"file": path.name, "dimension": graph.dimension, "n": graph.n, "m": graph.m,
-                           "read_s": time.perf_counter() - start}
+    read_s = time.perf_counter() - start
+    return bench_graph(path.name, graph, repeat, use_gtsam, str(path), read_s)
+
+
+def bench_lattice(n: int, dimension: int, repeat: int, use_gtsam: bool) -> dict[str, Any]:
+    """All figures of the lattice graph of ``n`` poses in ``dimension`` (seed 0), which says its shape and noise."""
+    shape = lattice_shape(n, dimension)
+    start = time.perf_counter()
+    graph, _, _ = lattice(n, dimension)
+    name = f"lattice-{dimension}d-{'x'.join(map(str, shape))}"
+    row = bench_graph(name, graph, repeat, use_gtsam, name, time.perf_counter() - start)
+    row["lattice"] = {"shape": list(shape), "seed": 0, "noise_t_m": NOISE_T, "noise_r_deg": NOISE_R_DEG}
+    return row
+
+
+def bench_graph(name: str, graph: PoseGraph, repeat: int, use_gtsam: bool, source: str,
+                read_s: float) -> dict[str, Any]:
+    """All figures of one graph (``name`` is its row's ``file``; ``read_s`` the time it took to read or make)."""
+    row: dict[str, Any] = {"file": name, "dimension": graph.dimension, "n": graph.n, "m": graph.m,
+                           "read_s": read_s, "load_average": list(os.getloadavg())}
     runs: dict[str, Callable[[], Any]] = {
-        method: functools.partial(solve, graph, method, source=str(path)) for method in ("chordal", "rs", "rs+ps")
+        method: functools.partial(solve, graph, method, source=source) for method in ("chordal", "rs", "rs+ps")
     }
     if use_gtsam:
         G = gtsam_problem(graph)
@@ -166,23 +214,24 @@ def bench_file(path: Path, repeat: int, use_gtsam: bool) -> dict[str, Any]:
         solution, seconds, memory = timed[method]
         row[method] = {"time_s": seconds, "cost": solution.cost.total, "iterations": solution.iterations,
                        "converged": solution.converged, "stages_s": solution.time_s,
-                       "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"]}
-    eq52 = solve(graph, "rs+ps", lever=LEVER_MEASUREMENT, source=str(path))
+                       "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"], "cpu_s": memory["cpu"]}
+    eq52 = solve(graph, "rs+ps", lever=LEVER_MEASUREMENT, source=source)
     row["rs+ps_eq52"] = {"time_s": eq52.time_s["total"], "cost": eq52.cost.total, "iterations": eq52.iterations,
                          "converged": eq52.converged}
-    if path.name in PAPER_TABLE_II:
-        name, itr_rs, itr_ps = PAPER_TABLE_II[path.name]
-        row["paper_table_ii"] = {"name": name, "iterations": {"rs": itr_rs, "ps": itr_ps}}
+    if name in PAPER_TABLE_II:
+        paper, itr_rs, itr_ps = PAPER_TABLE_II[name]
+        row["paper_table_ii"] = {"name": paper, "iterations": {"rs": itr_rs, "ps": itr_ps}}
     cost = row["rs+ps"]["cost"]
-    best = README_BEST.get(path.name)
+    best = README_BEST.get(name)
     row["readme_best"] = best
     row["meets_readme_best"] = None if best is None else bool(cost <= best * (1 + ACCURACY))
     if use_gtsam:
         (t, R, iterations), seconds, memory = timed["gtsam"]
         gtsam_cost = sesync_cost(graph, t, R).total
         row["gtsam"] = {"time_s": seconds, "cost": gtsam_cost, "iterations": iterations,
-                        "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"]}
+                        "peak_rss_mib": memory["peak"], "rss_before_mib": memory["before"], "cpu_s": memory["cpu"]}
         row["ratio_time_rsps_over_gtsam"] = row["rs+ps"]["time_s"] / seconds
+        row["ratio_cpu_rsps_over_gtsam"] = row["rs+ps"]["cpu_s"] / memory["cpu"]
         row["rsps_cost_le_gtsam"] = bool(cost <= gtsam_cost * (1 + ACCURACY))
     mark = time.perf_counter()
     structure = structural_parameter(graph)
@@ -210,8 +259,9 @@ def _memory(run: dict[str, Any]) -> str:
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of docs/solvers.md."""
-    columns = ("file", "n", "m", "chordal s", "RS s", "RS+PS s", "GTSAM s", "RS+PS/GTSAM", "f RS+PS", "f GTSAM",
-               "README best", "itrRS+itrPS", "with (52)", "paper", "peak MiB (+increase) RS+PS / GTSAM")
+    columns = ("file", "n", "m", "chordal s", "RS s", "RS+PS s", "GTSAM s", "RS+PS/GTSAM", "CPU RS+PS/GTSAM",
+               "f RS+PS", "f GTSAM", "README best", "itrRS+itrPS", "with (52)", "paper",
+               "peak MiB (+increase) RS+PS / GTSAM", "load")
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         g = r.get("gtsam")
@@ -222,28 +272,38 @@ def table(rows: list[dict[str, Any]]) -> str:
             f"{r['chordal']['time_s']:.3f}", f"{r['rs']['time_s']:.3f}", f"{r['rs+ps']['time_s']:.3f}",
             f"{g['time_s']:.3f}" if g else "–",
             f"{r['ratio_time_rsps_over_gtsam']:.2f}" if g else "–",
+            f"{r['ratio_cpu_rsps_over_gtsam']:.2f}" if g else "–",
             f"{r['rs+ps']['cost']:.10g}", f"{g['cost']:.10g}" if g else "–",
-            str(r["readme_best"]), f"{it['rs']}+{it['ps']}", f"{eq['rs']}+{eq['ps']}",
+            "–" if r["readme_best"] is None else str(r["readme_best"]),
+            f"{it['rs']}+{it['ps']}", f"{eq['rs']}+{eq['ps']}",
             f"{paper['iterations']['rs']}+{paper['iterations']['ps']}" if paper else "–",
             _memory(r["rs+ps"]) + "/" + (_memory(g) if g else "–"),
+            f"{r['load_average'][0]:.1f}",
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def bench_solve(options: SolveBench, progress: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Every g2o file of the folder (:func:`bench_file`) and the ā timing of a grid; ``progress(row)``
-    after each file (its time and cost figures)."""
+    """Every g2o file of the folder (:func:`bench_file`), the lattices (:func:`bench_lattice`, 2-D then
+    3-D) and the ā timing of a grid; ``progress(row)`` after each graph (its time and cost figures)."""
     folder = Path(options.datasets)
     files = sorted(folder.glob("*.g2o")) if folder.is_dir() else []
     if not files:
         raise SwarmposeError(f"no .g2o files in {folder}")
     use_gtsam = not options.no_gtsam and importlib.util.find_spec("gtsam") is not None
+    load_start = list(os.getloadavg())
+    runs: list[Callable[[], dict[str, Any]]] = [functools.partial(bench_file, path, options.repeats, use_gtsam)
+                                                for path in files]
+    runs += [functools.partial(bench_lattice, n, d, options.lattice_repeats, use_gtsam)
+             for d in (2, 3) for n in options.lattices]
     rows = []
-    for path in files:
-        rows.append(bench_file(path, options.repeats, use_gtsam))
+    for run in runs:
+        rows.append(run())
         if progress is not None:
-            progress({"file": path.name, "rs+ps_s": rows[-1]["rs+ps"]["time_s"], "cost": rows[-1]["rs+ps"]["cost"],
-                      "gtsam_s": rows[-1].get("gtsam", {}).get("time_s")})
-    return {"repeats": options.repeats, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(), "datasets": rows,
-            "structure_grid": grid_structure(options.grid)}
+            progress({"file": rows[-1]["file"], "rs+ps_s": rows[-1]["rs+ps"]["time_s"],
+                      "cost": rows[-1]["rs+ps"]["cost"], "gtsam_s": rows[-1].get("gtsam", {}).get("time_s")})
+    return {"repeats": options.repeats, "gtsam": use_gtsam, "peak_rss_per_run": _peak_reset(),
+            "datasets": rows[: len(files)], "structure_grid": grid_structure(options.grid),
+            "lattice_repeats": options.lattice_repeats, "lattices": rows[len(files) :],
+            "load_average": {"start": load_start, "end": list(os.getloadavg())}}

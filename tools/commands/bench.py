@@ -90,7 +90,10 @@ def _simulate(args: argparse.Namespace) -> int:
 def _solve(args: argparse.Namespace) -> int:
     doc = bench_solve(from_namespace(SolveBench, args), progress=_progress)
     grid = doc["structure_grid"]
-    print(table(doc["datasets"]))
+    print(table(doc["datasets"] + doc["lattices"]))
+    load = doc["load_average"]
+    print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in load['start'])} at the start, "
+          f"{', '.join(f'{x:.1f}' for x in load['end'])} at the end")
     print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
     if args.json:
         Path(args.json).write_text(json.dumps(doc, indent=2) + "\n")
@@ -108,7 +111,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(sim, SimulateBench)
     sim.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     sim.set_defaults(func=_simulate)
-    solve = bench_sub.add_parser("solve", help="centralized solvers (chordal, RS, RS+PS) against GTSAM on g2o datasets")
+    solve = bench_sub.add_parser("solve", help="centralized solvers (chordal, RS, RS+PS) against GTSAM on g2o datasets "
+                                                        "and generated lattices")
     add_flags(solve, SolveBench)
     solve.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     solve.set_defaults(func=_solve)
