@@ -46,6 +46,7 @@ import scipy.sparse as sp
 
 from swarmpose.geometry.rotation import cross, rotate_vector_frame, rotation_dim, s_vector, skew_jacobian
 from swarmpose.pgo.cost import FULL, full_residuals, measurement_frames, rotation_error_scale, translation_residuals
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.problem.graph import PoseGraph
 
 # Lever arms of the δ_i columns of the translation rows (module docstring).
@@ -106,46 +107,27 @@ class BlockSystem:
 
     Built once per graph and free set (the pattern does not change between iterations); each
     :meth:`assemble` then only sums block values with ``np.bincount`` — no loop over edges.
-    Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.
+    Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.  ``pattern``
+    is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for the same free set, when the
+    caller has it (one solve shares it between its systems); each of its entries becomes a
+    ``block × block`` block here.  ``indptr``/``indices`` are the CSR structure of every matrix
+    assembled (with both triangles), for :meth:`SparseCholesky.from_csr
+    <swarmpose.pgo.linalg.SparseCholesky.from_csr>` on :meth:`sum_hessian`'s values.
     """
 
-    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int) -> None:
-        free = np.asarray(free, dtype=bool)
+    def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int,
+                 pattern: PosePattern | None = None) -> None:
+        self.pattern = PosePattern(n, i, j, free) if pattern is None else pattern
+        self._maps = self.pattern.blocks(block)
         self.block = block
-        self.free = np.flatnonzero(free)
-        self.column = np.full(n, -1, dtype=np.int64)
-        self.column[self.free] = np.arange(self.free.size)
-        nf = self.free.size
-        self.size = nf * block
-        ci, cj = self.column[i], self.column[j]
-        # Block (a, c) of edge k, a, c ∈ {i, j}: rows/cols of the four b×b blocks of J_kᵀW_kJ_k.
-        rows = np.stack([ci, ci, cj, cj], axis=1)
-        cols = np.stack([ci, cj, ci, cj], axis=1)
-        keep = (rows >= 0) & (cols >= 0)
-        self._block_keep = keep
-        keys = rows[keep] * nf + cols[keep]
-        unique, inverse = np.unique(keys, return_inverse=True)
-        bb = block * block
-        self._scatter = (inverse[:, None] * bb + np.arange(bb)).ravel()
-        self._nblocks = unique.size
-        brow, bcol = unique // nf, unique % nf
-        indptr = np.searchsorted(brow, np.arange(nf + 1))
-        # Map the BSR block data (flattened) onto CSR order, once.
-        probe = sp.bsr_matrix(
-            (np.arange(1, unique.size * bb + 1, dtype=np.float64).reshape(-1, block, block), bcol, indptr),
-            shape=(self.size, self.size),
-        ).tocsr()
-        self._perm = probe.data.astype(np.int64) - 1
-        self._indices = probe.indices.astype(np.int32)
-        self._indptr = probe.indptr.astype(np.int32)
-        # Gradient scatter: the i-half and j-half of J_kᵀW_kr_k onto free poses.
-        self._grad_keep = np.stack([ci >= 0, cj >= 0], axis=1)
-        ends = np.stack([ci, cj], axis=1)[self._grad_keep]
-        self._grad_scatter = (ends[:, None] * block + np.arange(block)).ravel()
+        self.free = self.pattern.free
+        self.column = self.pattern.column
+        self.size = self._maps.size
+        self.indptr, self.indices = self._maps.indptr, self._maps.indices
 
     def hessian(self, jacobian: np.ndarray, weight: np.ndarray) -> sp.csr_matrix:
         """``H = Σ_k J_kᵀW_kJ_k`` over the free poses (symmetric, CSR); J ``(m, b', 2b)``."""
-        return self._hessian(jacobian, weight @ jacobian)
+        return self.csr(self.sum_hessian(np.swapaxes(jacobian, 1, 2) @ (weight @ jacobian)))
 
     def gradient(self, jacobian: np.ndarray, weight: np.ndarray, residual: np.ndarray) -> np.ndarray:
         """``g = Σ_k J_kᵀW_kr_k`` over the free poses: ``(size,)``, or ``(size, q)`` for
@@ -155,21 +137,30 @@ class BlockSystem:
     def assemble(self, lin: Linearisation) -> tuple[sp.csr_matrix, np.ndarray]:
         """The Gauss–Newton normal equations ``(H, g)`` of a linearisation; the step is ``−H⁻¹g``."""
         WJ = lin.weight @ lin.jacobian
-        return self._hessian(lin.jacobian, WJ), self._gradient(WJ, lin.residual)
+        return self.csr(self.sum_hessian(np.swapaxes(lin.jacobian, 1, 2) @ WJ)), self._gradient(WJ, lin.residual)
 
-    def _hessian(self, J: np.ndarray, WJ: np.ndarray) -> sp.csr_matrix:
-        b = self.block
-        Hk = np.swapaxes(J, 1, 2) @ WJ  # (m, 2b, 2b)
-        blocks = Hk.reshape(-1, 2, b, 2, b).transpose(0, 1, 3, 2, 4).reshape(-1, 4, b, b)
-        data = np.bincount(self._scatter, weights=blocks[self._block_keep].ravel(), minlength=self._nblocks * b * b)
-        return sp.csr_matrix((data[self._perm], self._indices, self._indptr), shape=(self.size, self.size))
+    def csr(self, data: np.ndarray) -> sp.csr_matrix:
+        """The matrix of this pattern with CSR values ``data``."""
+        return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
+
+    def sum_hessian(self, Hk: np.ndarray) -> np.ndarray:
+        """The CSR values of ``H = Σ_k H_k`` over the free poses, from per-measurement ``H_k``
+        ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
+        maps = self._maps
+        bins = self.pattern.entries * self.block * self.block
+        return np.bincount(maps.scatter, weights=Hk.ravel(), minlength=bins + 1)[maps.order]
+
+    def sum_gradient(self, gk: np.ndarray) -> np.ndarray:
+        """``g = Σ_k g_k`` over the free poses from per-measurement ``g_k`` ``(m, 2b)`` → ``(size,)``,
+        or ``(m, 2b, q)`` → ``(size, q)``."""
+        q = gk.shape[2] if gk.ndim == 3 else 1
+        scatter = self._maps.gradient_scatter
+        if q > 1:
+            scatter = (scatter[:, None] * q + np.arange(q)).ravel()
+        g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
+        return g.reshape(self.size, q) if gk.ndim == 3 else g
 
     def _gradient(self, WJ: np.ndarray, residual: np.ndarray) -> np.ndarray:
-        b = self.block
         res = residual if residual.ndim == 3 else residual[:, :, None]
         gk = np.swapaxes(WJ, 1, 2) @ res  # (m, 2b, q)
-        q = gk.shape[2]
-        halves = gk.reshape(-1, 2, b, q)[self._grad_keep]  # (kept ends, b, q)
-        scatter = (self._grad_scatter[:, None] * q + np.arange(q)).ravel()
-        g = np.bincount(scatter, weights=halves.ravel(), minlength=self.size * q).reshape(self.size, q)
-        return g if residual.ndim == 3 else g[:, 0]
+        return self.sum_gradient(gk if residual.ndim == 3 else gk[:, :, 0])

@@ -26,9 +26,11 @@ import numpy as np
 from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.chordal import positions
 from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
+from swarmpose.pgo.isotropic import Evaluation, IsotropicSystem
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
 from swarmpose.pgo.linearise import LEVER_ESTIMATE, BlockSystem, linearise
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS
 from swarmpose.problem.graph import PoseGraph
 
@@ -60,41 +62,66 @@ def pose_synchronisation(
     max_iterations: int = MAX_ITERATIONS,
     lever: str = LEVER_ESTIMATE,
     positions_system: LaplacianSystem | None = None,
+    pattern: PosePattern | None = None,
 ) -> PSResult:
     """Algorithm 2 from ``(t0, R0)``; poses with ``free == False`` stay where they are.
 
     ``lever`` selects the linearisation of the translation term (:mod:`swarmpose.pgo.linearise`);
-    ``positions_system`` is the factorised τ-Laplacian of (13), when the caller has it.
+    ``positions_system`` is the factorised τ-Laplacian of (13) and ``pattern`` the graph's
+    :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has them.
     """
     free = np.asarray(free, dtype=bool)
     d = graph.dimension
     block = d + rotation_dim(d)
-    system = BlockSystem(graph.n, graph.i, graph.j, free, block)
-    t = np.array(t0, dtype=np.float64, copy=True)
-    R = np.array(R0, dtype=np.float64, copy=True)
-    costs = [objective(graph, t, R, information).total]
+    system = BlockSystem(graph.n, graph.i, graph.j, free, block, pattern)
+    model: IsotropicSystem | _Linearised = (
+        IsotropicSystem(graph, system, lever)
+        if information == ISOTROPIC
+        else _Linearised(graph, system, information, lever)
+    )
+    at = model.evaluate(np.array(t0, dtype=np.float64, copy=True), np.array(R0, dtype=np.float64, copy=True))
+    costs = [at.cost]
     step = np.zeros((graph.n, block))
     factor: SparseCholesky | None = None
     converged = False
     while len(costs) - 1 < max_iterations and not converged:
-        H, g = system.assemble(linearise(graph, t, R, information, lever))
-        factor = SparseCholesky(H) if factor is None else factor.refactor(H)
+        H, g = model.normal_equations(at)
+        if factor is None:
+            factor = SparseCholesky.from_csr(system.indptr, system.indices, H, auto=True)
+        else:
+            factor.refactor_data(H)
         step[free] = -factor.solve(g).reshape(-1, block)
         for _ in range(MAX_HALVINGS + 1):
-            t_new, R_new = t + step[:, :d], retract(R, step[:, d:])
-            cost = objective(graph, t_new, R_new, information).total
-            if cost <= costs[-1]:
+            trial = model.evaluate(at.t + step[:, :d], retract(at.R, step[:, d:]))
+            if trial.cost <= costs[-1]:
                 break
             step *= 0.5
         else:  # no decrease along the direction at working precision: a stationary point
             converged = True
             break
-        t, R = t_new, R_new
-        costs.append(cost)
+        at = trial
+        costs.append(trial.cost)
         max_delta = float(np.max(np.linalg.norm(step[:, d:], axis=1)))
         change = (costs[-2] - costs[-1]) / max(costs[-1], np.finfo(float).tiny)
         converged = max_delta <= delta_threshold or change <= cost_threshold
+    t, R = at.t, at.R
     if information != FULL:
         t = positions(graph, R, t, free, positions_system)
         costs[-1] = objective(graph, t, R, information).total
     return PSResult(t, R, len(costs) - 1, converged, tuple(costs))
+
+
+class _Linearised:
+    """The normal equations of any objective through :func:`linearise` (the full-information F)."""
+
+    def __init__(self, graph: PoseGraph, system: BlockSystem, information: str, lever: str) -> None:
+        self._graph, self._system, self._information, self._lever = graph, system, information, lever
+
+    def evaluate(self, t: np.ndarray, R: np.ndarray) -> Evaluation:
+        """The objective at ``(t, R)``; nothing to reuse."""
+        return Evaluation(t, R, objective(self._graph, t, R, self._information).total)
+
+    def normal_equations(self, at: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+        """H's CSR values and g (:meth:`IsotropicSystem.normal_equations`' form)."""
+        H, g = self._system.assemble(linearise(self._graph, at.t, at.R, self._information, self._lever))
+        return H.data, g
