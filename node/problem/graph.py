@@ -169,18 +169,12 @@ def components(n: int, i: np.ndarray, j: np.ndarray) -> list[list[int]]:
 
 
 def check_connected(n: int, i: np.ndarray, j: np.ndarray, source: str | None = None) -> None:
-    """Raise :class:`DisconnectedGraphError` unless the graph on ``n`` vertices is connected.
-
-    The count comes from the measurements as a directed CSR matrix, weakly connected, which is
-    cheaper to build than the symmetric adjacency; the components are listed only for the error.
-    """
+    """Raise :class:`DisconnectedGraphError` unless the graph on ``n`` vertices is connected."""
     if n <= 1:
         return
-    order = np.argsort(i, kind="stable")
-    indptr = np.searchsorted(i[order], np.arange(n + 1))
-    directed = sp.csr_matrix((np.ones(len(i)), j[order], indptr), shape=(n, n))
-    if csgraph.connected_components(directed, directed=True, connection="weak")[0] > 1:
-        raise DisconnectedGraphError(components(n, i, j), source)
+    comps = components(n, i, j)
+    if len(comps) > 1:
+        raise DisconnectedGraphError(comps, source)
 
 
 def degree_stats(L: sp.spmatrix) -> dict[str, float]:
