@@ -10,6 +10,7 @@ that the mutations reach the readers' checks (some inputs accepted, several reas
 from __future__ import annotations
 
 import json
+import warnings
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
@@ -157,6 +158,25 @@ def _read_agent_file(path: str) -> None:
     if agent.trajectory is not None:
         agent.local_graph()
         agent.team()
+
+
+def test_a_rotation_vector_whose_angle_overflows_is_one_line_for_both_file_kinds(tmp_path: Path) -> None:
+    """The 10⁵ fuzz's find: ``initial.x`` of 4.6e299 is finite, but its norm overflows and ``exp`` took
+    the sine of infinity (numpy warnings, a NaN rotation); both readers refuse it, naming the field."""
+    bases = [json.loads(text) for text in _scenario_bases(tmp_path)]
+    scenario = next(doc for doc in bases if len(doc["initial"][0]["x"]) == 3)
+    scenario["initial"][0]["x"][0] = -4.582259030406959e299
+    agent = next(json.loads(text) for text in _agent_bases(tmp_path) if "trajectory" in json.loads(text))
+    agent["trajectory"]["initial"][0]["x"][0] = -4.582259030406959e299
+    for doc, read, field in ((scenario, load_scenario, "initial[0].x"),
+                             (agent, _read_agent_file, "trajectory.initial[0].x")):
+        path = tmp_path / "overflow.json"
+        path.write_text(json.dumps(doc))
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # a numpy warning fails the test
+            with pytest.raises(SwarmposeError) as caught:
+                read(str(path))
+        assert str(caught.value) == f"{path}: {field}: is a rotation vector whose angle overflows a float"
 
 
 def test_agent_file_reader(tmp_path, capsys):

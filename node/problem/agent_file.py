@@ -242,7 +242,7 @@ def _consensus(f: Fields, doc: dict[str, Any], agent: int, d: int, name: str) ->
     known = doc.get("known_R")
     return LocalProblem(agent=agent, dimension=d, neighbours=np.array(sorted(neighbours), dtype=np.int64), to=to,
                         t=t, R=R, initial_t=f.array(initial.get("t"), "initial.t", (d,)),
-                        initial_x=f.array(initial.get("x"), "initial.x", (rd,)),
+                        initial_x=f.rotation_vector(initial.get("x"), "initial.x", rd),
                         known_R=None if known is None else f.rotation(known, "known_R", d), name=name)
 
 
@@ -293,7 +293,7 @@ def _trajectory(f: Fields, value: Any, agent: int, d: int) -> Trajectory:
     for k, entry in enumerate(initial):
         entry = f.mapping(entry, f"trajectory.initial[{k}]")
         initial_t[k] = f.array(entry.get("t"), f"trajectory.initial[{k}].t", (d,))
-        initial_x[k] = f.array(entry.get("x"), f"trajectory.initial[{k}].x", (rd,))
+        initial_x[k] = f.rotation_vector(entry.get("x"), f"trajectory.initial[{k}].x", rd)
     return Trajectory(dimension=d, poses=poses, team=sorted(set(team)), foreign=foreign, foreign_owner=foreign_owner,
                       i=i, j=j, t=t, R=R, kappa=kappa, tau=tau, initial_t=initial_t, initial_x=initial_x)
 

@@ -55,6 +55,16 @@ class Fields:
             raise self.fail(where, str(exc)) from None
         return R
 
+    def rotation_vector(self, value: Any, where: str, rd: int) -> np.ndarray:
+        """A rotation vector ``x`` (``R = exp([x]×)``, radians; ``rd`` entries) whose norm is a finite
+        float: beyond that the angle overflows to infinity in ``exp``, whose sine is undefined."""
+        x = self.array(value, where, (rd,))
+        with np.errstate(over="ignore"):
+            angle = float(np.linalg.norm(x))
+        if not np.isfinite(angle):
+            raise self.fail(where, "is a rotation vector whose angle overflows a float")
+        return x
+
     def weight(self, value: Any, where: str) -> float:
         """A positive finite number (an SE-Sync weight κ or τ)."""
         w = self.array(value, where, ())

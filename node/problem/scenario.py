@@ -181,7 +181,7 @@ def _initial(f: Fields, doc: dict[str, Any], n: int, d: int) -> tuple[np.ndarray
         if not isinstance(entry, dict):
             raise f.fail(f"initial[{k}]", "expected an object")
         it[k] = f.array(entry.get("t"), f"initial[{k}].t", (d,))
-        ix[k] = f.array(entry.get("x"), f"initial[{k}].x", (rd,))
+        ix[k] = f.rotation_vector(entry.get("x"), f"initial[{k}].x", rd)
     return it, ix
 
 
