@@ -54,7 +54,8 @@ def _cases(tmp: Path, ring: Path) -> list[tuple[str, list[str], Path]]:
     agent = agent_document(scenario, 1)
     agent["trajectory"]["poses"] = [2**63]  # an id beyond int64
     fix = _g2o(tmp, "fix.g2o", lambda lines: [*lines, "FIX ²"])
-    quaternion = _g2o(tmp, "quaternion.g2o", lambda lines: _replace_first(lines, "VERTEX", 4, "1e308"))
+    quaternion = _g2o(tmp, "quaternion.g2o", lambda lines: _replace_first(lines, "VERTEX", 5, "1e308"))
+    coordinate = _g2o(tmp, "coordinate.g2o", lambda lines: _replace_first(lines, "VERTEX", 4, "1e308"))
     vertex = _g2o(tmp, "vertex.g2o", lambda lines: _replace_first(lines, "VERTEX", 1, "1e308"))
     information = _g2o(tmp, "information.g2o", lambda lines: _replace_first(lines, "EDGE", 9, "1.7e308"))
     huge_poses = _json(tmp, "poses.json", json.dumps({**doc, "poses": 2**40}))
@@ -68,11 +69,13 @@ def _cases(tmp: Path, ring: Path) -> list[tuple[str, list[str], Path]]:
     deep = _json(tmp, "deep.json5", "{mode: " + "[" * 100_000 + "]" * 100_000 + "}")
     report = _json(tmp, "report.json", json.dumps({"poses": [{"id": 0, "owner": 0, "t": [0, 0, 0],
                                                               "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}],
+                                                   "history": [{"t": 0.5, "log10_distance": -1.0}],
                                                    "events": True}))
     out = tmp / "out"
     return [
         ("FIX id str.isdigit() but not int()", ["info", str(fix)], fix),
         ("quaternion norm overflow", ["solve", str(quaternion), "--quiet"], quaternion),
+        ("a coordinate whose square overflows (NaN cost)", ["solve", str(coordinate), "--quiet"], coordinate),
         ("vertex id beyond int64 (invalid cast)", ["scenario", "from-g2o", str(vertex), "--out", str(out) + ".json"],
          vertex),
         ("information overflow", ["info", str(information)], information),

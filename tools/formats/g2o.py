@@ -33,6 +33,9 @@ from swarmpose.tools.formats.tags import FIX, G2O, OTHER_ELEMENTS, SUPPORTED, TA
 from swarmpose.tools.formats.text import data_lines, read_text
 
 # Appended to the weight errors of TORO's EDGE2, whose entries other tools also write in g2o's order.
+# No pose graph has a coordinate or an information entry near this; a number beyond it would overflow
+# the squares and products of the costs and normal equations (inf − inf: NaN costs, numpy warnings).
+MAX_MAGNITUDE = 1e150
 _EDGE2_NOTE = " (EDGE2 information is read in TORO's order I11 I12 I22 I33 I13 I23)"
 
 
@@ -49,11 +52,12 @@ def _parse_block(path: str, linenos: list[int], rows: list[list[str]], tag: str)
                     raise InputError(path, lineno,
                                      f"{tag} field {_field(tag, field_index)} is not a number: {token!r}") from None
         raise  # pragma: no cover - np.array failed although every token parses
-    bad = ~np.isfinite(values)
-    if bad.any():
-        first = int(np.flatnonzero(bad.any(axis=1))[0])
-        col = int(np.flatnonzero(bad[first])[0])
-        raise InputError(path, linenos[first], f"{tag} field {_field(tag, col)} is not finite: {rows[first][col]!r}")
+    for bad, what in ((~np.isfinite(values), "is not finite"),
+                      (np.abs(values) > MAX_MAGNITUDE, f"is beyond ±{MAX_MAGNITUDE:g} (its square overflows a float)")):
+        if bad.any():
+            first = int(np.flatnonzero(bad.any(axis=1))[0])
+            col = int(np.flatnonzero(bad[first])[0])
+            raise InputError(path, linenos[first], f"{tag} field {_field(tag, col)} {what}: {rows[first][col]!r}")
     return values
 
 
