@@ -113,7 +113,8 @@ def residuals(graph: PoseGraph, t: np.ndarray, R: np.ndarray, information: str =
 def tls_weights(r2: np.ndarray, c2: float, mu: float) -> np.ndarray:
     """The TLS surrogate's weights (module docstring)."""
     inner, outer = mu / (mu + 1.0) * c2, (mu + 1.0) / mu * c2
-    middle = np.sqrt(c2 * mu * (mu + 1.0) / np.maximum(r2, np.finfo(float).tiny)) - mu
+    with np.errstate(over="ignore"):  # overflows only where r2 ≤ inner, which the first branch takes
+        middle = np.sqrt(c2 * mu * (mu + 1.0) / np.maximum(r2, np.finfo(float).tiny)) - mu
     return np.where(r2 <= inner, 1.0, np.where(r2 >= outer, 0.0, np.clip(middle, 0.0, 1.0)))
 
 
