@@ -5,7 +5,6 @@ hostile messages, and its messages round-trip through the wire format."""
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Callable
 from itertools import pairwise
 from pathlib import Path
@@ -17,10 +16,8 @@ import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
-from swarmpose.gauss_newton.two_level.coarse import coarse_space
 from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
-from swarmpose.gauss_newton.two_level.pcg import BlockSolver, SolverOptions, pcg
+from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
 from swarmpose.gauss_newton.two_level.stages import (
     DONE,
     EXCHANGE,
@@ -33,11 +30,8 @@ from swarmpose.gauss_newton.two_level.stages import (
     StageMessage,
     StagePayload,
     StageRunner,
-    check_topology,
-    relay_plan,
 )
-from swarmpose.gauss_newton.two_level.system import Layout, SystemBuilder
-from swarmpose.pgo.cost import ISOTROPIC, sesync_cost
+from swarmpose.pgo.cost import ISOTROPIC
 from swarmpose.pgo.linearise import BlockSystem, linearise
 from swarmpose.pgo.pipeline import solve
 from swarmpose.problem.local_graph import LocalGraph
@@ -106,131 +100,16 @@ def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
     assert np.array_equal(clean.t, lossy.t) and np.array_equal(clean.R, lossy.R)
 
 
-def test_parking_garage_reaches_the_optimum_with_a_fraction_of_the_first_method_s_iterations_and_bytes(
+def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(
         dataset: Callable[[str], Path]) -> None:
-    """Where block updates stall (docs/distributed.md: gaps of 6e-2–5.6e-1 after 1000 rounds),
-    garage in 4 agents, the same team three ways: deflated CG on a coarse space per system with
-    float32 vectors (the default), the same in float64, and the first form of the method (additive
-    two-level preconditioner, coarse space of the first linearisation, float64).  All reach the
-    RS+PS optimum; float32 moves the final cost by less than 1e-9 of it; the default needs at most
-    40 % of the first form's CG iterations, half its hops and 40 % of its bytes."""
+    """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
     from swarmpose.tools.scenarios.generators import from_g2o
     from swarmpose.tools.simulation.gauss_newton import build_team
 
     team = build_team(from_g2o(dataset("parking-garage.g2o"), agents=4))
     f_star = solve(read_g2o(dataset("parking-garage.g2o")), "rs+ps").sesync.total
-    new = simulate_two_level(team)
-    double = simulate_two_level(team, options=SolverOptions(precision="double"))
-    first = simulate_two_level(team, options=SolverOptions("additive", "double"))
-    for run in (new, double, first):
-        assert run.finished and abs(run.cost - f_star) <= GAP * f_star
-    assert abs(new.cost - double.cost) <= 1e-9 * f_star
-    assert new.bytes_sent.sum() < 0.8 * double.bytes_sent.sum()
-    assert new.cg_iterations <= 0.4 * first.cg_iterations and new.hops <= 0.5 * first.hops
-    assert new.bytes_sent.sum() <= 0.4 * first.bytes_sent.sum()
-
-
-def test_float32_exchanges_leave_the_optimum_and_the_iterations_as_they_are() -> None:
-    """CG's vectors and the coarse modes rounded to float32 by their sender (which computes with
-    the rounded values): the same CG iteration counts, the same final cost to 1e-10, fewer bytes."""
-    team, f_star = trajectory_team(seed=12, n=48, agents=3)
-    single = simulate_two_level(team)
-    double = simulate_two_level(team, options=SolverOptions(precision="double"))
-    assert abs(single.cost - f_star) <= GAP * f_star and abs(single.cost - double.cost) <= 1e-10 * f_star
-    assert single.solves == double.solves and single.bytes_sent.sum() < double.bytes_sent.sum()
-
-
-def test_without_loss_no_piece_is_sent_twice() -> None:
-    """Lossless hops: every agent's rows of a stage and every contribution it relays travel in one
-    message (acks and holdings make repeats unnecessary); the previous stage's payload only comes
-    along where a neighbour lacks it."""
-    team, f_star = trajectory_team(seed=11, n=80, agents=6)
-    ids = [local.agent for local in team.locals]
-    agents = [TwoLevelAgent(local, ids) for local in team.locals]
-    carried: Counter[tuple[int, int, int, int]] = Counter()
-    outbox = {a.local.agent: a.message() for a in agents}
-
-    def count(msg: StageMessage) -> None:
-        for stage, payload in ((msg.stage, msg.current), (msg.stage - 1, msg.previous)):
-            if payload is not None and payload.kind == EXCHANGE:
-                carried[(msg.id, stage, msg.id, 0)] += 1
-            if payload is not None and payload.kind == GATHER:
-                assert payload.known is not None
-                carried.update((msg.id, stage, origin, 1) for origin in payload.known)
-
-    for msg in outbox.values():
-        count(msg)
-    while not all(a.done for a in agents):
-        for a in agents:
-            for b in a.local.neighbours:
-                a.receive(outbox[b])
-        for a in [a for a in agents if a.advance()]:
-            outbox[a.local.agent] = a.message()
-            count(outbox[a.local.agent])
-    assert max(carried.values()) == 1 and any(origin != sender for sender, _, origin, _ in carried)
-    t = np.zeros((team.graph.n, 3))
-    R = np.zeros((team.graph.n, 3, 3))
-    for a in agents:
-        t[a.local.poses], R[a.local.poses] = a.estimate()
-    assert abs(sesync_cost(team.graph, t, R).total - f_star) <= GAP * f_star
-
-
-def _connected_graph(n: int, parents: list[int], extra: list[tuple[int, int]]) -> dict[int, list[int]]:
-    """A random spanning tree (a parent below every v > 0) plus extra edges."""
-    edges = {(min(a, b), max(a, b)) for a, b in extra if a != b and a < n and b < n}
-    edges |= {(parents[v] % v, v) for v in range(1, n)}
-    graph: dict[int, list[int]] = {v: [] for v in range(n)}
-    for a, b in edges:
-        graph[a].append(b)
-        graph[b].append(a)
-    return {v: sorted(nbrs) for v, nbrs in graph.items()}
-
-
-def _distances(graph: dict[int, list[int]], origin: int) -> dict[int, int]:
-    """Hops from ``origin`` to every agent (breadth-first)."""
-    out, frontier = {origin: 0}, [origin]
-    while frontier:
-        following = []
-        for a in frontier:
-            for b in graph[a]:
-                if b not in out:
-                    out[b] = out[a] + 1
-                    following.append(b)
-        frontier = following
-    return out
-
-
-@settings(max_examples=60, deadline=None)
-@given(st.integers(2, 14), st.lists(st.integers(0, 10**6), min_size=14, max_size=14),
-       st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13)), max_size=30))
-def test_the_relay_plan_delivers_every_contribution_in_as_few_hops_as_flooding(
-        n: int, parents: list[int], extra: list[tuple[int, int]]) -> None:
-    """Synchronous hops with only the plan's relays sending (once, the hop after they learn it):
-    every agent holds every contribution after exactly its distance to the origin; relays only
-    serve neighbours; in a complete graph nobody relays another agent's contribution."""
-    graph = _connected_graph(n, parents, extra)
-    team = list(range(n))
-    plan = relay_plan(team, check_topology(team, [np.array(graph[a], dtype=float) for a in team]))
-    for origin in team:
-        assert all(set(served) <= set(graph[relay]) for relay, served in plan[origin].items())
-        learnt = {origin: 0}
-        for hop in range(1, n + 1):
-            for a in [a for a, at in learnt.items() if a in plan[origin] and at == hop - 1]:
-                for b in graph[a]:
-                    learnt.setdefault(b, hop)
-        assert learnt == _distances(graph, origin)
-    complete = {a: [b for b in team if b != a] for a in team}
-    assert all(set(relay_plan(team, complete)[o]) == {o} for o in team)
-
-
-def test_a_topology_that_does_not_fit_is_refused() -> None:
-    team = [0, 1, 2]
-    with pytest.raises(ValueError, match="outside the team"):
-        check_topology(team, [np.array([1.0, 7.0]), np.array([0.0]), np.array([0.0])])
-    with pytest.raises(ValueError, match="not symmetric"):
-        check_topology(team, [np.array([1.0]), np.array([2.0]), np.array([1.0])])
-    with pytest.raises(ValueError, match="not connected"):
-        check_topology(team, [np.array([1.0]), np.array([0.0]), np.array([])])
+    run = simulate_two_level(team)
+    assert run.finished and abs(run.cost - f_star) <= GAP * f_star
 
 
 def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
@@ -256,34 +135,23 @@ def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
         assert np.all(rows == b) and slots.size == local.receives[b].size
 
 
-def _exchange_payload(ids: list[int], w: int, seed: int, single: bool, have: list[int]) -> StagePayload:
-    rows = np.random.default_rng(seed).normal(size=(len(set(ids)), w))
-    return StagePayload(EXCHANGE, ids=np.array(sorted(set(ids)), dtype=np.int64),
-                        rows=rows.astype(np.float32).astype(np.float64) if single else rows,
-                        have=tuple(sorted(set(have))), single=single)
-
-
-_agents = st.lists(st.integers(0, 200), max_size=6)
 _payload = st.one_of(
-    st.builds(_exchange_payload, st.lists(st.integers(0, 10**6), max_size=20), st.integers(0, 12),
-              st.integers(0, 1000), st.booleans(), _agents),
-    st.builds(lambda known, have: StagePayload(GATHER, known={a: np.array(v) for a, v in known.items()},
-                                               have=tuple(sorted(set(have)))),
+    st.builds(lambda ids, w, seed: StagePayload(EXCHANGE, ids=np.array(sorted(set(ids)), dtype=np.int64),
+                                                rows=np.random.default_rng(seed).normal(size=(len(set(ids)), w))),
+              st.lists(st.integers(0, 10**6), max_size=20), st.integers(0, 12), st.integers(0, 1000)),
+    st.builds(lambda known: StagePayload(GATHER, known={a: np.array(v) for a, v in known.items()}),
               st.dictionaries(st.integers(0, 200), st.lists(st.floats(allow_nan=False, allow_infinity=False,
-                                                                       width=64), max_size=8), max_size=10), _agents),
+                                                                       width=64), max_size=8), max_size=10)),
     st.just(StagePayload(DONE)),
 )
 
 
 @settings(max_examples=80, deadline=None)
-@given(_payload, st.one_of(st.none(), _payload), st.integers(0, 10**6), st.integers(0, 2**31 - 1),
-       st.integers(0, 2**40), st.dictionaries(st.integers(0, 300), st.integers(0, 2**40), max_size=12))
+@given(_payload, st.one_of(st.none(), _payload), st.integers(0, 10**6), st.integers(0, 2**31 - 1))
 def test_stage_messages_round_trip(current: StagePayload, previous: StagePayload | None, stage: int,
-                                   inc: int, seq: int, acks: dict[int, int]) -> None:
-    sent_msg = StageMessage(7, stage, current, previous, seq=seq, acks=acks)
-    msg = decode_stage_state(encode_stage_state(7, inc, 3, 12.5, sent_msg), 7)
-    assert not isinstance(msg, Rejected)
-    assert (msg.stage, msg.inc, msg.k, msg.seq, msg.acks) == (stage, inc, 3, seq, acks)
+                                   inc: int) -> None:
+    msg = decode_stage_state(encode_stage_state(7, inc, 3, 12.5, stage, current, previous), 7)
+    assert not isinstance(msg, Rejected) and (msg.stage, msg.inc, msg.k) == (stage, inc, 3)
     for sent, got in ((current, msg.current), (previous, msg.previous)):
         if sent is None:
             assert got is None
@@ -294,10 +162,9 @@ def test_stage_messages_round_trip(current: StagePayload, previous: StagePayload
         if sent.kind == EXCHANGE:
             assert sent.ids is not None and sent.rows is not None and got.ids is not None and got.rows is not None
             assert np.array_equal(got.ids, sent.ids) and np.array_equal(got.rows, sent.rows)
-            assert (got.have, got.single) == (sent.have, sent.single)
         if sent.kind == GATHER:
             assert sent.known is not None and got.known is not None
-            assert got.known.keys() == sent.known.keys() and got.have == sent.have
+            assert got.known.keys() == sent.known.keys()
             assert all(np.array_equal(got.known[a], sent.known[a]) for a in sent.known)
 
 
@@ -308,39 +175,28 @@ def test_hostile_stage_payloads_are_rejected_not_raised(payload: bytes) -> None:
 
 
 def test_malformed_stage_messages_name_their_fault() -> None:
-    good = StageMessage(2, 1, StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.ones((2, 3))), None)
-    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, good), 3) == Rejected("id_mismatch")
-    bad_rows = StageMessage(2, 1, StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.full((2, 3), np.nan)), None)
-    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, bad_rows), 2) == Rejected("nonfinite")
+    good = StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.ones((2, 3)))
+    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, 1, good, None), 3) == Rejected("id_mismatch")
+    bad_rows = StagePayload(EXCHANGE, ids=np.array([1, 2]), rows=np.full((2, 3), np.nan))
+    assert decode_stage_state(encode_stage_state(2, 1, 1, 0.0, 1, bad_rows, None), 2) == Rejected("nonfinite")
     import msgpack
-
-    def state(**fields: object) -> bytes:
-        base = {"v": 1, "sv": 2, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1, "seq": 1, "acks": [],
-                "cur": {"kind": "done"}, "prev": None}
-        return msgpack.packb({**base, **fields})
-
-    rows = {"kind": "exchange", "ids": [1, 2], "width": 3, "dtype": "f8", "have": []}
-    assert decode_stage_state(state(cur={**rows, "rows": np.ones(5).tobytes()}), 2) == Rejected("shape")
-    assert decode_stage_state(state(cur={**rows, "rows": [1.0] * 6}), 2) == Rejected("type")
-    assert decode_stage_state(state(cur={**rows, "dtype": "f4", "rows": np.ones(6).tobytes()}), 2) == Rejected("shape")
-    assert decode_stage_state(state(cur={**rows, "dtype": "f2", "rows": np.ones(6).tobytes()}), 2) == Rejected("type")
-    assert decode_stage_state(state(stage=-1), 2) == Rejected("type")
-    assert decode_stage_state(state(seq=-1), 2) == Rejected("type")
-    assert decode_stage_state(state(acks=[[1, -2]]), 2) == Rejected("type")
-    assert decode_stage_state(state(acks={"1": 2}), 2) == Rejected("type")
-    assert decode_stage_state(state(sv=1), 2) == Rejected("version")  # the stage protocol before acks
-    no_have = {k: v for k, v in rows.items() if k != "have"}
-    assert decode_stage_state(state(cur={**no_have, "rows": np.ones(6).tobytes()}), 2) == Rejected("schema")
-    f4 = decode_stage_state(state(cur={**rows, "dtype": "f4", "rows": np.arange(6, dtype="<f4").tobytes()}), 2)
-    assert not isinstance(f4, Rejected) and f4.current.rows is not None and f4.current.single
-    assert np.array_equal(f4.current.rows, np.arange(6.0).reshape(2, 3))
+    short = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
+                           "cur": {"kind": "exchange", "ids": [1, 2], "width": 3, "rows": np.ones(5).tobytes()},
+                           "prev": None})
+    assert decode_stage_state(short, 2) == Rejected("shape")
+    as_list = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
+                             "cur": {"kind": "exchange", "ids": [1, 2], "width": 3, "rows": [1.0] * 6}, "prev": None})
+    assert decode_stage_state(as_list, 2) == Rejected("type")
+    odd = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": -1,
+                         "cur": {"kind": "done"}, "prev": None})
+    assert decode_stage_state(odd, 2) == Rejected("type")
 
 
 def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch: pytest.MonkeyPatch) -> None:
     """Large blocks get their modes from shift-invert Lanczos; they are the dense solver's lowest
     modes of (N_A, H_AA) — the six rigid motions (a multiple eigenvalue) included: same Rayleigh
     quotients, H_AA-orthonormal."""
-    import swarmpose.gauss_newton.two_level.coarse as two_level
+    import swarmpose.gauss_newton.two_level.pcg as two_level
 
     team, _ = trajectory_team(seed=3, n=120, agents=2)
     local = team.locals[1]
@@ -365,7 +221,7 @@ def test_mutated_stage_messages_are_rejected_with_a_reason_or_decode_sane() -> N
     rng = np.random.default_rng(0)
     exchange = StagePayload(EXCHANGE, ids=np.array([2, 5, 9]), rows=rng.normal(size=(3, 6)))
     gather = StagePayload(GATHER, known={0: rng.normal(size=4), 3: rng.normal(size=4)})
-    valid = [encode_stage_state(3, 11, k, 1.7e9, StageMessage(3, k, cur, prev, seq=k + 1, acks={0: k, 5: 2}))
+    valid = [encode_stage_state(3, 11, k, 1.7e9, k, cur, prev)
              for k, (cur, prev) in enumerate([(exchange, None), (gather, exchange), (StagePayload(DONE), gather)])]
     reasons, accepted = set(), 0
     for _ in range(20000):

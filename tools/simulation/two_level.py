@@ -1,11 +1,11 @@
 """In-process execution of the ``two-level`` method (:mod:`swarmpose.gauss_newton.two_level.agent`).
 
-Synchronous hops: in each hop every agent reads the newest message each neighbour sent before,
-advances as far as it can, and — when it has something to send — sends a new message; one hop
-is one message latency.  Message loss (``drop`` ∈ [0, 1)) is a message that does not arrive in
-that hop: the receiver gets the sender's newest one in a later hop (the runtime's heartbeat), and
-notices from its sequence number what it missed, so loss only costs hops.  Bytes: the encoded
-size of every message (what the runtime's receivers count), once per neighbour agent it goes to.
+Synchronous hops: in each hop every agent reads the newest message each neighbour sent in the
+previous hop, advances as far as it can, and sends its message — one hop is one message latency.
+Message loss (``drop`` ∈ [0, 1)) is a message that does not arrive in that hop: its sender's
+next message (or the same one, re-sent as the runtime's heartbeat does) carries the same
+information, so loss only costs hops.  Bytes: 8 per float64 of a payload (ids included), one
+message per neighbour agent per hop in which the sender had something new.
 """
 
 from __future__ import annotations
@@ -16,9 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
-from swarmpose.gauss_newton.two_level.messages import encode_stage_state
-from swarmpose.gauss_newton.two_level.pcg import SolverOptions
-from swarmpose.gauss_newton.two_level.stages import StageMessage, StageRunner
+from swarmpose.gauss_newton.two_level.stages import StageMessage, StagePayload, StageRunner
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.tools.simulation.consensus import ProgressFn
 from swarmpose.tools.simulation.gauss_newton import Team
@@ -26,9 +24,20 @@ from swarmpose.tools.simulation.gauss_newton import Team
 MAX_HOPS = 2_000_000
 
 
+def payload_floats(payload: StagePayload | None) -> int:
+    """Float64 values a payload carries (its wire size is about 8 bytes each)."""
+    if payload is None:
+        return 0
+    if payload.rows is not None:
+        assert payload.ids is not None  # an exchange payload carries both
+        return payload.rows.size + payload.ids.size
+    if payload.known is not None:
+        return sum(v.size + 1 for v in payload.known.values())
+    return 0
+
+
 def message_bytes(msg: StageMessage) -> int:
-    """The size of a message on the wire (:func:`~swarmpose.gauss_newton.two_level.messages.encode_stage_state`)."""
-    return len(encode_stage_state(msg.id, 0, 0, 0.0, msg))
+    return 8 * (payload_floats(msg.current) + payload_floats(msg.previous)) + 32
 
 
 @dataclass
@@ -57,10 +66,9 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max
     """Hop every runner to the end of its program: ``(hops, bytes sent per runner, messages)``."""
     rng = np.random.default_rng(seed)
     by_id = {r.local.agent: r for r in runners}
+    sent = np.zeros(len(runners))
     outbox = {a: r.message() for a, r in by_id.items()}
-    sent = np.array([message_bytes(outbox[r.local.agent]) * len(r.local.neighbours) for r in runners], dtype=float)
-    messages = sum(len(r.local.neighbours) for r in runners)
-    hops = 0
+    messages = hops = 0
     while hops < max_hops and not all(r.done for r in runners):
         hops += 1
         for r in runners:
@@ -71,8 +79,8 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max
         if progress is not None:
             progress(f"hop {hops}: stage {min(r.stage for r in runners)}")
         for row, r in enumerate(runners):
+            outbox[r.local.agent] = r.message()
             if changed[row]:
-                outbox[r.local.agent] = r.message()
                 sent[row] += message_bytes(outbox[r.local.agent]) * len(r.local.neighbours)
                 messages += len(r.local.neighbours)
     return hops, sent, messages
@@ -80,11 +88,11 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max
 
 def simulate_two_level(team: Team, init: str = "chordal", coarse_first: int | None = None,
                        drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS,
-                       progress: ProgressFn | None = None, options: SolverOptions | None = None) -> TwoLevelRun:
+                       progress: ProgressFn | None = None) -> TwoLevelRun:
     """Run every agent of ``team`` to the end of its program (or ``max_hops``)."""
     started = time.perf_counter()
     ids = [local.agent for local in team.locals]
-    agents = [TwoLevelAgent(local, ids, init, coarse_first, options) for local in team.locals]
+    agents = [TwoLevelAgent(local, ids, init, coarse_first) for local in team.locals]
     hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops, progress)
     d = team.graph.dimension
     t, R = np.zeros((team.graph.n, d)), np.zeros((team.graph.n, d, d))

@@ -26,9 +26,8 @@ class TwoLevelEstimator:
     and PS, every linear system solved by two-level conjugate gradients over bulk-synchronous
     stages).  Its state message is the stage message (:mod:`.messages`); ``meas`` and ``estimate``
     are those of the block method, so the observer treats both alike.  A step hands every
-    neighbour's newest message to the stage runner and completes what it can; a message the
-    runtime's latest-only table replaced unread, or one lost, is noticed by its sequence number
-    and costs a round trip (the transport's heartbeat covers late subscribers).
+    neighbour's newest message to the stage runner and completes what it can; the transport's
+    heartbeat re-sends the latest message, which is all a lost one costs.
     """
 
     def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal") -> None:
@@ -48,7 +47,8 @@ class TwoLevelEstimator:
         return decode_pose_measurements(payload, key_id)
 
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
-        return encode_stage_state(self.agent, inc, k, stamp, self.method.message())
+        msg = self.method.message()
+        return encode_stage_state(self.agent, inc, k, stamp, msg.stage, msg.current, msg.previous)
 
     def meas_payload(self) -> bytes:
         return self._meas
@@ -66,8 +66,7 @@ class TwoLevelEstimator:
         """Stages run in lock-step from the start: a restarted agent cannot take up a stage again."""
 
     def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
-        """Whether there is something to send: a stage completed, a contribution learnt, a piece a
-        neighbour lacks, or a missed message to report (:meth:`StageRunner.advance`)."""
+        """Whether a stage was completed or the gather in progress learnt a contribution."""
         for msg in latest.values():
             self.method.receive(msg)
         progressed = self.method.advance()
