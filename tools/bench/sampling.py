@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmpose.tools.bench.measures import open_fds, status_fields
+from swarmpose.tools.bench.measures import open_fds, stat_fields, status_fields
 from swarmpose.tools.launch.processes import ProcessGroup
 from swarmpose.tools.observe.observer import Observer
 
@@ -157,7 +157,7 @@ class ProcessSampler:
 def _state(pid: int) -> tuple[str | None, int | None]:
     """(state letter, parent pid) of a process, from ``/proc/PID/stat``; Nones once it is gone."""
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        fields = stat_fields(pid)
         return fields[0], int(fields[1])
     except (OSError, IndexError, ValueError):
         return None, None
