@@ -78,7 +78,7 @@ def test_router_killed_and_restarted_on_the_same_endpoint(ring, tmp_path):
 def test_frozen_agent_is_detected_by_lease_expiry_and_recovers(ring, tmp_path):
     faults = _schedule(tmp_path, [{"at": 0.3, "action": "stop", "agent": 1},
                                   {"at": 3.5, "action": "cont", "agent": 1}])
-    proc, report = _spawn(ring, tmp_path, "--faults", faults)
+    proc, report = _spawn(ring, tmp_path, "--faults", faults, "--lease-ms", "1000")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     stop_t = report["faults_applied"][0]["t"]
     leave = [e["t"] for e in report["events"] if e["event"] == "leave" and e["agent"] == 1]
@@ -169,7 +169,7 @@ def test_restarted_agent_resumes_when_its_neighbours_answer_only_later(ring, tmp
                                   {"at": 1.0, "action": "restart", "agent": 2},
                                   {"at": 6.0, "action": "cont", "agent": 1},
                                   {"at": 6.0, "action": "cont", "agent": 3}])
-    proc, report = _spawn(ring, tmp_path, "--rate", "20", "--faults", faults, timeout=90.0)
+    proc, report = _spawn(ring, tmp_path, "--rate", "20", "--faults", faults, "--lease-ms", "1000", timeout=90.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     restarted = report["faults"]["2"]
     resume = restarted["resume"]

@@ -88,6 +88,7 @@ class RuntimeOptions:
     adaptive_rate: bool = False  # --rate auto: rate_hz is the cap of :class:`~.pacing.RateController`
     lease_ms: int = zconfig.DEFAULT_LEASE_MS
     handshake_timeout_s: float = 30.0
+    connect_timeout_s: float = zconfig.DEFAULT_CONNECT_TIMEOUT_MS / 1000.0
     security: Security | None = None
     stale_after_s: float = 1.0
     faults: ReceiveFaults = field(default_factory=ReceiveFaults)
@@ -266,6 +267,7 @@ class Agent:
     def run(self) -> int:
         """Open the session and run until stopped; returns the exit code."""
         conf = zconfig.client_config(self.options.connect, self.options.config_file, self.options.lease_ms,
+                                     connect_timeout_ms=round(self.options.connect_timeout_s * 1000),
                                      security=self.options.security)
         telemetry = (Telemetry(self.options.telemetry_dir, self.me, self.incarnation)
                      if self.options.telemetry_dir else None)

@@ -13,6 +13,7 @@ import sys
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.agent_file import AgentData, AgentFile, ScenarioAgent, classify_configs
 from swarmpose.problem.scenario import Scenario, load_scenario
+from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import Parser, non_negative_int, positive
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
@@ -59,6 +60,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "--scenario/--id) or a Zenoh JSON5 configuration applied first")
     p.add_argument("--handshake-timeout", type=positive, default=30.0, metavar="S",
                    help="give up when a neighbour has not answered the start-up round after S seconds")
+    p.add_argument("--connect-timeout", type=positive, default=zconfig.DEFAULT_CONNECT_TIMEOUT_MS / 1000.0,
+                   metavar="S", help="give up when no router at --connect has accepted the session after S seconds "
+                                     "(spawn gives its agents its whole --timeout: its router may be restarting)")
     AgentSettings.add_arguments(p)
     p.add_argument("--seed", type=non_negative_int, default=None, help="seed of the injected faults (default: random)")
     add_security_options(p)
@@ -82,7 +86,8 @@ def run(args: argparse.Namespace) -> int:
     security = security_from_args(args)
     agent = make_agent(agent_data(args, agent_file), AgentSettings.from_namespace(args), namespace=args.namespace,
                        connect=args.connect or [], config_file=zenoh_file, security=security,
-                       handshake_timeout_s=args.handshake_timeout, seed=args.seed)
+                       handshake_timeout_s=args.handshake_timeout,
+                       connect_timeout_s=args.connect_timeout, seed=args.seed)
     stop_on_signals(agent.stopping)
     if args.watch_parent is not None:
         watch_parent(args.watch_parent, agent.stopping)

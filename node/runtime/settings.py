@@ -15,9 +15,11 @@ from typing import TYPE_CHECKING, Any
 from swarmpose.families import FAMILIES, family
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.agent import Agent, RuntimeOptions
-from swarmpose.runtime.arguments import fraction_below_one, positive, positive_int
+from swarmpose.runtime.arguments import fraction_below_one, positive
 from swarmpose.runtime.faults import Delay, Pause, ReceiveFaults
 from swarmpose.runtime.flags import add_flags, flag, from_namespace, to_argv
+from swarmpose.runtime.lease import AUTO as AUTO_LEASE
+from swarmpose.runtime.lease import lease_flag, resolve_lease_ms
 from swarmpose.runtime.pacing import AUTO, AUTO_CAP_HZ, rate_flag
 from swarmpose.runtime.security import Security
 
@@ -61,8 +63,10 @@ class AgentSettings:
                                     "slowing down while received states queue (default auto, and 0 for the "
                                     "lock-step --gn-method two-level, whose stages only wait for messages)",
                                     metavar="HZ|auto", parse=rate_flag)
-    lease_ms: int = flag(zconfig.DEFAULT_LEASE_MS, "--lease-ms", "Zenoh link lease: a frozen agent is seen as gone "
-                         "after about this long", metavar="MS", parse=positive_int)
+    lease_ms: int | str = flag(AUTO_LEASE, "--lease-ms", "Zenoh link lease: a frozen agent is seen as gone after "
+                               "about this long; auto = fitted to the processes sharing this host's cores (1000 for "
+                               "one agent on an idle host; spawn fits it to the whole team)", metavar="MS|auto",
+                               parse=lease_flag)
     faults: FaultSettings = field(default_factory=FaultSettings)
     family_options: Any = None
 
@@ -96,6 +100,7 @@ class AgentSettings:
 
     def runtime(self, namespace: str = "default", connect: list[str] | None = None, config_file: str | None = None,
                 security: Security | None = None, handshake_timeout_s: float = 30.0,
+                connect_timeout_s: float = zconfig.DEFAULT_CONNECT_TIMEOUT_MS / 1000.0,
                 seed: int | None = None) -> RuntimeOptions:
         """The agent process's run-time options for these settings and the given connection."""
         f = self.faults
@@ -103,7 +108,9 @@ class AgentSettings:
         return RuntimeOptions(
             namespace=namespace, connect=list(connect or []), config_file=config_file,
             rate_hz=AUTO_CAP_HZ if rate == AUTO else float(rate), adaptive_rate=rate == AUTO,
-            lease_ms=self.lease_ms, handshake_timeout_s=handshake_timeout_s, stale_after_s=f.stale_after,
+            lease_ms=resolve_lease_ms(self.lease_ms, processes=1), handshake_timeout_s=handshake_timeout_s,
+            connect_timeout_s=connect_timeout_s,
+            stale_after_s=f.stale_after,
             faults=ReceiveFaults(f.loss, Delay.parse(f.delay) if f.delay else Delay(), seed),
             pause=Pause.parse(f.pause_after) if f.pause_after else None, telemetry_dir=f.telemetry,
             resume=not f.no_resume, state_dir=f.state_dir, security=security)
@@ -112,7 +119,8 @@ class AgentSettings:
 def make_agent(data: AgentData, settings: AgentSettings = AgentSettings(), **connection: Any) -> Agent:
     """An agent process's :class:`Agent`, built from its data (a scenario and id, or a per-agent
     file) and settings; ``connection`` are the keywords of :meth:`AgentSettings.runtime`
-    (``namespace``, ``connect``, ``config_file``, ``security``, ``handshake_timeout_s``, ``seed``).
+    (``namespace``, ``connect``, ``config_file``, ``security``, ``handshake_timeout_s``,
+    ``connect_timeout_s``, ``seed``).
 
     ``agent.run()`` blocks until ``agent.stop()`` (from another thread) or a signal handler."""
     estimator = family(settings.estimator).make_estimator(data, settings.options())

@@ -27,6 +27,8 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import save_scenario
 from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
+from swarmpose.runtime.lease import AUTO as AUTO_LEASE
+from swarmpose.runtime.lease import lease_flag
 from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.measures import bytes_received, cpu_seconds, messages_per_s, pss_mib
@@ -46,8 +48,9 @@ class RuntimeBench:
                              "the states it receives queue", metavar="HZ|auto", parse=rate_flag)
     tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
     timeout: float = flag(300.0, "--timeout", "time budget per team size", metavar="S", parse=positive)
-    lease_ms: int = flag(5000, "--lease-ms", "Zenoh link lease of router, agents and observer; 1000 expires on a "
-                         "saturated 2-core host")
+    lease_ms: int | str = flag(AUTO_LEASE, "--lease-ms", "Zenoh link lease of router, agents and observer, in ms; "
+                               "auto = spawn's, fitted to the team and the host's cores and load",
+                               metavar="MS|auto", parse=lease_flag)
 
     def sizes(self) -> list[int]:
         return parse_sizes(self.agents, "--agents")
@@ -64,7 +67,7 @@ def parse_sizes(text: str, flag_name: str) -> list[int]:
     return sizes
 
 
-def bench_size(agents: int, seed: int, rate: float | str, tol: float, timeout: float, lease_ms: int,
+def bench_size(agents: int, seed: int, rate: float | str, tol: float, timeout: float, lease_ms: int | str,
                workdir: Path) -> dict:
     """One team size: spawn it, observe it to ``tol``, sample its processes."""
     scenario = generators.random_geometric(agents, seed=seed)
@@ -109,7 +112,7 @@ def bench_size(agents: int, seed: int, rate: float | str, tol: float, timeout: f
         "rate_hz": rate,
         "iterations_per_s": (median_iter / report["converged_after_all_alive_s"]
                              if median_iter and report["converged_after_all_alive_s"] else None),
-        "lease_ms": lease_ms,
+        "lease_ms": report["lease_ms"],
         "leave_events": sum(1 for e in report["events"] if e["event"] == "leave"),
         # everyone at once is the observer's own session expiring, not the agents'
         "agents_that_left": len({e["agent"] for e in report["events"] if e["event"] == "leave"}),
@@ -138,5 +141,6 @@ def bench_runtime(options: RuntimeBench, progress: Callable[[dict[str, Any]], No
             rows.append(row)
             if progress is not None:
                 progress(row)
+    # "lease_ms": as asked (a number, or "auto"); each row says the lease its team used
     return {"benchmark": "runtime", "tol": options.tol, "rate_hz": options.rate, "lease_ms": options.lease_ms,
             "results": rows}

@@ -26,6 +26,8 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario, save_scenario
 from swarmpose.runtime.arguments import non_negative, non_negative_int, output_dir, positive, positive_int
 from swarmpose.runtime.flags import flag
+from swarmpose.runtime.lease import AUTO as AUTO_LEASE
+from swarmpose.runtime.lease import lease_flag
 from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.chaos import ChaosPlan, chaos_episodes, schedule_events
@@ -64,7 +66,9 @@ class SoakBench:
                              metavar="K", parse=non_negative_int)
     rate: float | str = flag(AUTO, "--rate", "agent rate in Hz, or auto (the agents' own rule: up to 100 Hz, "
                              "slower while the states they receive queue)", metavar="HZ|auto", parse=rate_flag)
-    lease_ms: int = flag(1000, "--lease-ms", "Zenoh link lease of router, agents and observer", parse=positive_int)
+    lease_ms: int | str = flag(AUTO_LEASE, "--lease-ms", "Zenoh link lease of router, agents and observer, in ms; "
+                               "auto = spawn's, fitted to the team and the host's cores and load",
+                               metavar="MS|auto", parse=lease_flag)
     tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
     logs: str | None = flag(None, "--logs", "keep the children's logs in DIR (default: a temporary folder, removed)",
                             metavar="DIR", parse=output_dir)
@@ -150,7 +154,8 @@ def bench_soak(options: SoakBench, progress: Callable[[dict[str, Any]], None] | 
         "benchmark": "soak", "started": started, "namespace": namespace, **_settings(options),
         "cpus": os.cpu_count(), "load_average": sampler.load_average(), "samples_truncated": sampler.truncated,
         "verdict": report.get("verdict"), "aborted": report.get("aborted"), "wall_s": report.get("wall_s"),
-        "first_all_alive_s": alive, "distance": report.get("distance_to_equilibrium"),
+        "lease_ms_used": report.get("lease_ms"), "first_all_alive_s": alive,
+        "distance": report.get("distance_to_equilibrium"),
         "faults": faults, "episodes": [r.to_dict() for r in tracker.records],
         "growth_rule": {"rule": RULE, "noise_k": NOISE_K, "floors": FLOORS, "min_fit_samples": MIN_FIT_SAMPLES,
                         "fit_from": "the end of the warm-up, or warmup_s after the process's first sample"},

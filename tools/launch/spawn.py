@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import load_scenario
+from swarmpose.runtime.lease import resolve_lease_ms
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.launch.fault_schedule import AGENT_ACTIONS, FaultEvent, load_schedule
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
@@ -76,13 +77,13 @@ class FaultRunner:
         return bool(self.pending)
 
 
-def _router_endpoint(group: ProcessGroup, options: SpawnOptions) -> str:
+def _router_endpoint(group: ProcessGroup, options: SpawnOptions, lease_ms: int) -> str:
     """``--connect``'s endpoint, or that of a router started on a free loopback port (the zygote's
     imports overlap the router's start-up)."""
     if options.connect:
         return options.connect
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(options.agent.lease_ms)])
+    router = group.start("router", ["router", "--listen", endpoint, "--lease-ms", str(lease_ms)])
     group.prepare_zygote()
     group.wait_for_line(router, "listening on", ROUTER_START_TIMEOUT_S)
     return endpoint
@@ -117,19 +118,22 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
     schedule = load_schedule(options.faults, agents) if options.faults else []
     if any(e.action.endswith("router") for e in schedule) and options.connect:
         raise SwarmposeError("a fault schedule that kills the router needs spawn's own router (no --connect)")
-    settings = options.agent
+    # one lease for router, agents and observer, fitted to all of them (lease.py) unless given
+    lease_ms = resolve_lease_ms(options.agent.lease_ms, len(agents) + 2)
+    settings = replace(options.agent, lease_ms=lease_ms)
     launched = time.monotonic()
     with ProcessGroup(options.logs, zygote=options.zygote) as group:
-        endpoint = _router_endpoint(group, options)
+        endpoint = _router_endpoint(group, options, lease_ms)
+        # an agent restarted while the router restarts waits for it as long as the team may run
         common = ["--scenario", str(scenario_path), "--connect", endpoint, "--namespace", options.namespace,
-                  *settings.argv()]
+                  "--connect-timeout", f"{max(options.timeout_s, ROUTER_START_TIMEOUT_S):g}", *settings.argv()]
         seeds = {a: ["--seed", str(options.seed * 1000 + a)] if options.seed is not None else [] for a in agents}
         group.start_many([(f"agent-{a}", ["agent", "--id", str(a), *common, *seeds[a]]) for a in agents])
         faults = FaultRunner(group, schedule)
         if on_start is not None:
             on_start(group, faults)
 
-        watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=settings.lease_ms,
+        watch = ObserveOptions(namespace=options.namespace, connect=(endpoint,), lease_ms=lease_ms,
                                tol=options.tol, timeout_s=options.timeout_s, expected_agents=len(agents),
                                scenario_path=str(scenario_path))
         observing = time.monotonic() - launched
@@ -140,6 +144,7 @@ def spawn(scenario_path: str, options: SpawnOptions = SpawnOptions(), dashboard:
         # from spawn's start (router, zygote, agents); the report's other times count from the observer's
         result.report["launch_to_all_alive_s"] = None if alive is None else observing + alive
         result.report["logs"] = str(group.log_dir)
+        result.report["lease_ms"] = lease_ms
         result.report["faults_applied"] = faults.applied
         if before_stop is not None:
             before_stop(group, result.report)
