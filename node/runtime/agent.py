@@ -287,9 +287,13 @@ class Agent:
                 f"{self.prefix}/agent/{j}/state", zenoh.handlers.Callback(functools.partial(self._on_state, j),
                                                                           indirect=False))
                 for j in self.neighbours]
-            # A lock-step estimator cannot skip a message: block rather than drop when the link is busy.
-            congestion = zenoh.CongestionControl.BLOCK if self.estimator.lockstep else zenoh.CongestionControl.DROP
-            publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=True,
+            # A lock-step estimator cannot skip a message: block rather than drop when the link is busy,
+            # and send each state at once (express), as every stage waits for it. The others let Zenoh
+            # batch (at most its 1 ms time limit): the router then writes several neighbours' states to an
+            # agent at once, fewer wake-ups per delivered message (docs/consensus.md, "Hot path").
+            lockstep = self.estimator.lockstep
+            congestion = zenoh.CongestionControl.BLOCK if lockstep else zenoh.CongestionControl.DROP
+            publisher = session.declare_publisher(f"{self.prefix}/agent/{self.me}/state", express=lockstep,
                                                   congestion_control=congestion)
 
             def publish() -> None:
