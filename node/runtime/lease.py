@@ -12,7 +12,7 @@ scheduling round, for the others' slices, and that wait grows with N/C; so does 
 ``load`` the host's 1-minute load average before they start (other work competing for the same
 processors), C the cores this process may run on.  The constant is the measured point on a 2-core
 machine with margin: 100 agents (50 per core) saw 766 spurious leave events with a 1 s lease and none
-with 5 s (docs/reliability.md, "Leases").  A frozen process is still reported gone after one lease
+with 5 s (docs/runtime.md, "Leases that fit the host").  A frozen process is still reported gone after one lease
 and within two (``tests/test_lease.py``); the cost of a longer lease is only that later detection.
 An explicit ``--lease-ms MS`` is used as given.
 """

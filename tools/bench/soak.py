@@ -26,7 +26,6 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.problem.scenario import Scenario, save_scenario
 from swarmpose.runtime.arguments import non_negative, non_negative_int, output_dir, positive, positive_int
 from swarmpose.runtime.flags import flag
-from swarmpose.runtime.lease import AUTO as AUTO_LEASE
 from swarmpose.runtime.lease import lease_flag
 from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
@@ -66,8 +65,10 @@ class SoakBench:
                              metavar="K", parse=non_negative_int)
     rate: float | str = flag(AUTO, "--rate", "agent rate in Hz, or auto (the agents' own rule: up to 100 Hz, "
                              "slower while the states they receive queue)", metavar="HZ|auto", parse=rate_flag)
-    lease_ms: int | str = flag(AUTO_LEASE, "--lease-ms", "Zenoh link lease of router, agents and observer, in ms; "
-                               "auto = spawn's, fitted to the team and the host's cores and load",
+    # fixed, not spawn's fitted lease: a freeze lasts 0.2–0.4 of the period and must outlast the lease
+    # to be seen; a lease fitted to a loaded host can be longer than that
+    lease_ms: int | str = flag(1000, "--lease-ms", "Zenoh link lease of router, agents and observer, in ms, or "
+                               "auto (spawn's, fitted to the team and the host's cores and load)",
                                metavar="MS|auto", parse=lease_flag)
     tol: float = flag(1e-6, "--tol", "converged when the relative distance is below TOL", parse=positive)
     logs: str | None = flag(None, "--logs", "keep the children's logs in DIR (default: a temporary folder, removed)",

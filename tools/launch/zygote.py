@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,8 @@ from swarmpose.errors import SwarmposeError
 
 READY_TIMEOUT_S = 60.0
 FORK_TIMEOUT_S = 10.0
+# How often a wait for a forked agent looks again when its exit report has not come.
+POLL_S = 0.05
 # The exit status of a forked agent whose zygote ended before reporting it.
 UNKNOWN_EXIT = -1
 
@@ -67,13 +70,12 @@ class ForkedChild:
         return self.returncode
 
     def wait(self, timeout: float | None = None) -> int:
-        step = 0.05
-        waited = 0.0
+        """Wait for the exit (as ``Popen.wait``); ``timeout`` is wall time, however late the polls run."""
+        deadline = None if timeout is None else time.monotonic() + timeout
         while self.poll() is None:
-            if timeout is not None and waited >= timeout:
+            if timeout is not None and deadline is not None and time.monotonic() >= deadline:
                 raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout)
-            self._done.wait(step)
-            waited += step
+            self._done.wait(POLL_S)
         assert self.returncode is not None
         return self.returncode
 
