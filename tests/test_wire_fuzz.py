@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarmpose.consensus import messages
+from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.runtime import wire
 from swarmpose.runtime.neighbours import NeighbourTable
 from swarmpose.tools.bench.agent import legacy_floats
@@ -30,12 +31,13 @@ def _valid_state(rng: np.random.Generator, k: int) -> bytes:
     return messages.encode_state(KEY_ID, 7, k, rng.normal(size=3), rng.normal(size=3), 1.7e9 + k)
 
 
-def _valid_meas(rng: np.random.Generator) -> bytes:
+def _valid_meas(rng: np.random.Generator, robust: PairwiseTest | None = None) -> bytes:
     from swarmpose.geometry import so3
 
     R = so3.random_rotations(rng, 2)
     return messages.encode_measurements(KEY_ID, 3, np.array([1, 4]), rng.normal(size=(2, 3)), R,
-                                    estimator="consensus", mode="pose", law="21", consistency="pairwise")
+                                    estimator="consensus", mode="pose", law="21", consistency="pairwise",
+                                    robust=robust)
 
 
 def _hostile_maps(rng: np.random.Generator) -> list[bytes]:
@@ -56,7 +58,8 @@ def _hostile_maps(rng: np.random.Generator) -> list[bytes]:
 def corpus(seed: int = 0) -> list[bytes]:
     """≥ 10⁵ random and mutated payloads."""
     rng = np.random.default_rng(seed)
-    valid = [_valid_state(rng, k) for k in range(50)] + [_valid_meas(rng) for _ in range(10)]
+    valid = ([_valid_state(rng, k) for k in range(50)] + [_valid_meas(rng) for _ in range(10)]
+             + [_valid_meas(rng, PairwiseTest(0.3, 0.05, 16.8)) for _ in range(5)])
     out: list[bytes] = _hostile_maps(rng)
     while len(out) < CORPUS_SIZE:
         kind = rng.integers(5)
@@ -180,3 +183,55 @@ def test_hot_path_value_check_decides_as_the_numpy_one(value: object, length: in
     else:
         assert isinstance(got, np.ndarray) and got.dtype == np.float64
         np.testing.assert_array_equal(got, want)
+
+
+def _meas_map(**extra: object) -> dict:
+    """A valid meas reply as a map (the non-robust one unless ``extra`` adds keys)."""
+    return {"v": 1, "id": KEY_ID, "dimension": 2, "estimator": "consensus", "mode": "pose", "law": "21",
+            "consistency": "pairwise", "meas": [{"to": 1, "t": [1.0, 2.0], "R": [1.0, 0.0, 0.0, 1.0]}],
+            "known_R": None, **extra}
+
+
+def test_a_non_robust_meas_reply_is_byte_for_byte_as_before() -> None:
+    payload = messages.encode_measurements(KEY_ID, 2, np.array([1]), np.array([[1.0, 2.0]]), np.eye(2)[None],
+                                           estimator="consensus", mode="pose", law="21", consistency="pairwise")
+    assert payload == msgpack.packb(_meas_map())
+    decoded = messages.decode_measurements(payload, KEY_ID)
+    assert isinstance(decoded, messages.MeasurementSet) and decoded.robust is None
+
+
+@settings(max_examples=80, deadline=None)
+@given(sigma_t=st.floats(1e-300, 1e300), sigma_r=st.floats(1e-300, 1e300), c2=st.floats(1e-300, 1e300))
+def test_the_robust_field_round_trips(sigma_t: float, sigma_r: float, c2: float) -> None:
+    test = PairwiseTest(sigma_t, sigma_r, c2)
+    payload = messages.encode_measurements(KEY_ID, 2, np.array([1]), np.array([[1.0, 2.0]]), np.eye(2)[None],
+                                           estimator="consensus", mode="pose", law="21", consistency="pairwise",
+                                           robust=test)
+    decoded = messages.decode_measurements(payload, KEY_ID)
+    assert isinstance(decoded, messages.MeasurementSet) and decoded.robust == test
+
+
+_robust_values = st.one_of(
+    st.lists(st.one_of(st.floats(), st.integers(-(2**63), 2**64 - 1), st.booleans(), st.none(), st.text(max_size=3)),
+             max_size=5),
+    st.floats(), st.none(), st.text(max_size=5), st.dictionaries(st.text(max_size=3), st.floats(), max_size=3))
+
+
+def _acceptable(value: object) -> bool:
+    """Three positive finite numbers (ints allowed, bools not): what the decoder must accept, only that."""
+    return (isinstance(value, list) and len(value) == 3
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0
+                    for v in value))
+
+
+@settings(max_examples=400, deadline=None)
+@given(value=_robust_values)
+def test_hostile_robust_fields_are_rejected_with_a_reason(value: object) -> None:
+    decoded = messages.decode_measurements(msgpack.packb(_meas_map(robust=value)), KEY_ID)
+    if _acceptable(value):
+        assert isinstance(decoded, messages.MeasurementSet) and decoded.robust is not None
+        got = decoded.robust
+        assert isinstance(value, list)
+        assert [got.sigma_t, got.sigma_r, got.threshold] == [float(v) for v in value]
+    else:
+        assert isinstance(decoded, wire.Rejected) and decoded.reason in wire.REASONS

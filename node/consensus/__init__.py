@@ -33,9 +33,14 @@ DEFAULT_RATE = "auto"
 def make_estimator(data: AgentData, options: ConsensusOptions) -> Estimator:
     """The consensus estimator of one agent (one pose per agent: its id)."""
     from swarmpose.consensus.estimator import ConsensusEstimator
+    from swarmpose.consensus.robust import robust_test
 
-    return ConsensusEstimator(data.local_problem(), options.mode, options.translation_law, options.consistency,
-                              options.step_size)
+    problem = data.local_problem()
+    scenario = getattr(data, "scenario", None)  # a whole scenario carries its noise model; an agent file does not
+    noise = {} if scenario is None else scenario.noise
+    robust = robust_test(options.robust, noise, problem.dimension, options.threshold, options.noise_t, options.noise_r)
+    return ConsensusEstimator(problem, options.mode, options.translation_law, options.consistency,
+                              options.step_size, robust)
 
 
 def make_judge(measurements: Mapping[int, Any], scenario: Scenario | None) -> Judge:

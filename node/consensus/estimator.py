@@ -26,6 +26,7 @@ from swarmpose.consensus.messages import (
     encode_state,
 )
 from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
+from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.local import LocalProblem
@@ -43,7 +44,7 @@ class ConsensusEstimator:
     """
 
     def __init__(self, problem: LocalProblem, mode: str = "pose", law: str = "21", consistency: str = "pairwise",
-                 step_size: float | None = None) -> None:
+                 step_size: float | None = None, robust: PairwiseTest | None = None) -> None:
         if mode not in MODES or law not in TRANSLATION_LAWS or consistency not in CONSISTENCY_OPTIONS:
             raise SwarmposeError(f"unknown mode/law/consistency {mode}/{law}/{consistency}")
         if mode == "translation" and problem.known_R is None:
@@ -53,6 +54,7 @@ class ConsensusEstimator:
         self.problem = problem
         self.mode, self.law, self.consistency = mode, law, consistency
         self.eps = step_size
+        self.robust = robust
         self._t = problem.initial_t.astype(np.float64).copy()
         if mode == "translation":
             assert problem.known_R is not None  # refused above
@@ -85,9 +87,14 @@ class ConsensusEstimator:
         return None
 
     def settings(self) -> dict[str, Any]:
-        """What the agent announces with its measurements (so peers and observer agree)."""
-        return {"estimator": "consensus", "mode": self.mode, "law": self.law, "consistency": self.consistency,
-                "known_R": self.problem.known_R if self.mode == "translation" else None}
+        """What the agent announces with its measurements (so peers and observer agree); the pairwise
+        test only when one is used, so a non-robust agent's message is as before."""
+        out: dict[str, Any] = {"estimator": "consensus", "mode": self.mode, "law": self.law,
+                               "consistency": self.consistency,
+                               "known_R": self.problem.known_R if self.mode == "translation" else None}
+        if self.robust is not None:
+            out["robust"] = self.robust
+        return out
 
     def start(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
         p = self.problem
@@ -100,13 +107,26 @@ class ConsensusEstimator:
             # no neighbour is missing its rotation (checked above), so the filter drops nothing
             known = {p.agent: p.known_R,
                      **{j: m.known_R for j, m in neighbour_measurements.items() if m.known_R is not None}}
+        self._check_robust(neighbour_measurements)
         self.local = build_local(p.agent, Bundle(to=p.to, t=p.t, R=p.R), neighbour_measurements, self.consistency,
-                                 known)
+                                 known, self.robust)
         if self.eps is None:
             degrees = [self.local.degree] + [len(np.unique(m.to)) for m in neighbour_measurements.values()]
             self.eps = law.step_size(max(degrees))
         self._law = AgentLaw(self.local, self.mode, self.law)
         self._order = self.local.neighbours.tolist()
+
+    def _check_robust(self, neighbour_measurements: Mapping[int, MeasurementSet]) -> None:
+        """Both agents of an edge must run the same test, or they could drop it one-sidedly."""
+        differing = sorted(j for j, m in neighbour_measurements.items() if m.robust != self.robust)
+        if differing:
+            raise SwarmposeError(f"agent {self.agent}: neighbours {differing} announce another --robust test "
+                                 f"({neighbour_measurements[differing[0]].robust} vs {self.robust})")
+
+    @property
+    def rejected(self) -> tuple[int, ...]:
+        """The neighbours whose edge the pairwise test dropped at start-up."""
+        return () if self.local is None else self.local.rejected
 
     def resume(self, own_state: State) -> None:
         """Continue from a published estimate; in ``translation`` mode the rotation stays the known one."""

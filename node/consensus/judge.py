@@ -2,8 +2,9 @@
 the agents use.
 
 The observer processes the gathered raw measurements exactly as the agents do
-(:func:`~.law.locals_from_graph` with the agents' announced consistency option), then measures
-the team's distance to the set (:func:`~.problem.evaluate`) and diagnoses minimal consistency.
+(:func:`~.law.locals_from_graph` with the agents' announced consistency option and pairwise test,
+whose dropped edges it reports under ``rejected``), then measures the team's distance to the set
+(:func:`~.problem.evaluate`) and diagnoses minimal consistency.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation
 from swarmpose.consensus.law import locals_from_graph, stack
 from swarmpose.consensus.messages import MeasurementSet, State, decode_state
-from swarmpose.consensus.problem import Evaluation, Problem, evaluate
+from swarmpose.consensus.problem import Evaluation, Problem, check_kept_graph, evaluate, rejected_edges
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.graph import PoseGraph
@@ -48,15 +49,20 @@ class ConsensusJudge:
     def __init__(self, meas: Mapping[int, MeasurementSet], scenario: Scenario | None = None) -> None:
         self.agents, self.graph = graph_from_measurements(meas)
         self.pose_ids = self.owner = np.array(self.agents, dtype=np.int64)  # one pose per agent
-        settings = {(m.estimator, m.mode, m.law, m.consistency) for m in meas.values()}
+        settings = {(m.estimator, m.mode, m.law, m.consistency, m.robust) for m in meas.values()}
         if len(settings) != 1:
-            raise SwarmposeError(f"agents disagree on estimator/mode/law/consistency: {sorted(settings)}")
-        _, self.mode, self.law, self.consistency = settings.pop()
+            raise SwarmposeError("agents disagree on estimator/mode/law/consistency/robust: "
+                                 f"{sorted(map(str, settings))}")
+        _, self.mode, self.law, self.consistency, robust = settings.pop()
         known = None
         if self.mode == "translation":
             known = np.stack([_known_rotation(meas[a]) for a in self.agents])
-        locals_ = locals_from_graph(self.graph, self.consistency, known)
+        locals_ = locals_from_graph(self.graph, self.consistency, known, robust)
         stacked = stack(locals_, self.graph.n)
+        self.robust = robust
+        self.rejected = [(self.agents[a], self.agents[b]) for a, b in rejected_edges(locals_)]
+        if robust is not None:
+            check_kept_graph(self.graph.n, stacked.edges, self.rejected)
         n, d = self.graph.n, self.graph.dimension
         truth_t = truth_R = None
         if scenario is not None and scenario.truth_t is not None and scenario.n == n:
@@ -108,7 +114,10 @@ class ConsensusJudge:
         return [{"id": a, "t": eq_t[k].tolist(), "x": eq_x[k].tolist()} for k, a in enumerate(self.agents)]
 
     def extra_report(self, estimates: Mapping[int, State]) -> dict[str, Any]:
-        return {}
+        """``rejected``: the edges the agents' pairwise test dropped (only when they run one)."""
+        if self.robust is None:
+            return {}
+        return {"rejected": [{"from": a, "to": b, "rule": "pairwise"} for a, b in self.rejected]}
 
     def diagnosis(self, tol: float) -> str:
         if not self.consistent:

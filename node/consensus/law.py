@@ -41,6 +41,7 @@ from swarmpose.consensus.consistency import (
     pairwise_translations,
 )
 from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
+from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation, so3
 from swarmpose.problem.graph import PoseGraph
@@ -95,6 +96,8 @@ class LocalMeasurements:
     t_theirs: np.ndarray
     t_offset: np.ndarray
     consistency: str = "pairwise"
+    # neighbours whose edge the pairwise test dropped (:mod:`.robust`): they have no row above
+    rejected: tuple[int, ...] = ()
 
     @property
     def degree(self) -> int:
@@ -127,6 +130,7 @@ def build_local(
     theirs: Mapping[int, RawMeasurements],
     consistency: str = "pairwise",
     known_rotations: Mapping[int, np.ndarray] | None = None,
+    robust: PairwiseTest | None = None,
 ) -> LocalMeasurements:
     """Process agent ``agent``'s measurements for the update law (one communication round).
 
@@ -145,6 +149,10 @@ def build_local(
     ``known_rotations`` (``translation`` mode): true rotations ``{id: R}`` of the agent and its
     neighbours; (20) then uses ``R_iᵀR_j`` instead of ``R̃'_ij``, which makes (20) and (21)
     give the same offsets.
+
+    ``robust``: the pairwise-disagreement test (:class:`~.robust.PairwiseTest`); the edges it fails
+    are dropped before any processing and listed in ``rejected`` (both agents of an edge decide
+    alike: see :mod:`.robust`).  Without it, or when it drops nothing, the result is unchanged.
     """
     if consistency not in CONSISTENCY_OPTIONS:
         raise SwarmposeError(f"unknown consistency option {consistency!r}; expected one of "
@@ -157,6 +165,8 @@ def build_local(
     neighbours, group = np.unique(to, return_inverse=True)
     t_mine, R_mine, _, _ = fuse(group.ravel(), t, R, kappa, tau, len(neighbours))
     t_theirs, R_theirs = _theirs(agent, neighbours, theirs, t_mine.shape[1])
+    rejected, (neighbours, t_mine, R_mine, t_theirs, R_theirs) = _drop_wrong(
+        robust, agent, neighbours, t_mine, R_mine, t_theirs, R_theirs)
     if consistency == "raw":
         x_offset = rotation.log(R_mine)
         t_offset = t_mine.copy()
@@ -164,15 +174,31 @@ def build_local(
         x_offset = pairwise_rotation_vectors(R_mine, R_theirs, neighbours > agent)
         if known_rotations is not None:
             Ri = np.asarray(known_rotations[agent], dtype=np.float64)
-            rel = np.stack([Ri.T @ np.asarray(known_rotations[j], dtype=np.float64) for j in neighbours.tolist()])
+            rel = np.array([Ri.T @ np.asarray(known_rotations[j], dtype=np.float64)
+                            for j in neighbours.tolist()]).reshape(len(neighbours), *Ri.shape)
         else:
             rel = pairwise_rotations(R_mine, R_theirs)
         t_offset = pairwise_translations(t_mine, t_theirs, rel)
     local = LocalMeasurements(agent=int(agent), neighbours=neighbours, x_offset=x_offset, t_mine=t_mine,
-                              t_theirs=t_theirs, t_offset=t_offset, consistency=consistency)
+                              t_theirs=t_theirs, t_offset=t_offset, consistency=consistency, rejected=rejected)
     if consistency == "broken-edge" and agent == 0:
         local = break_measurement(local, int(neighbours[0]))
     return local
+
+
+def _drop_wrong(robust: PairwiseTest | None, agent: int, neighbours: np.ndarray, *rows: np.ndarray,
+                ) -> tuple[tuple[int, ...], tuple[np.ndarray, ...]]:
+    """The neighbours whose edge fails ``robust`` and the per-neighbour arrays without them (all of
+    them, unchanged, without a test or when it drops nothing).
+
+    ``rows`` are ``t_mine, R_mine, t_theirs, R_theirs`` (fused), in the agent's neighbour order."""
+    if robust is None:
+        return (), (neighbours, *rows)
+    wrong = robust.wrong(agent, neighbours, *rows)
+    if not wrong.any():
+        return (), (neighbours, *rows)
+    keep = ~wrong
+    return tuple(neighbours[wrong].tolist()), (neighbours[keep], *(r[keep] for r in rows))
 
 
 def _theirs(agent: int, neighbours: np.ndarray, theirs: Mapping[int, RawMeasurements],
@@ -403,12 +429,13 @@ def stack(locals_: Sequence[LocalMeasurements], n: int | None = None) -> Stacked
 
 def locals_from_graph(
     graph: PoseGraph, consistency: str = "pairwise", known_R: np.ndarray | None = None,
+    robust: PairwiseTest | None = None,
 ) -> list[LocalMeasurements]:
     """Every agent's :func:`build_local` from a whole measurement graph (pose k = agent k).
 
     This is exactly what the agents compute from their messages: agent i gets its own rows
     of ``graph`` and, from each neighbour j, j's rows.  ``known_R`` (n, d, d): true rotations
-    for ``translation`` mode.
+    for ``translation`` mode; ``robust``: the pairwise test every agent applies.
     """
     order = np.argsort(graph.i, kind="stable")
     starts = np.searchsorted(graph.i[order], np.arange(graph.n + 1))
@@ -420,5 +447,5 @@ def locals_from_graph(
         known = None
         if known_R is not None:
             known = {v: known_R[v], **{j: known_R[j] for j in nbrs}}
-        out.append(build_local(v, bundles[v], {j: bundles[j] for j in nbrs}, consistency, known))
+        out.append(build_local(v, bundles[v], {j: bundles[j] for j in nbrs}, consistency, known, robust))
     return out

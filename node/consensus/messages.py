@@ -13,7 +13,10 @@
        "known_R": [d*d floats] | null}
 
   ``known_R`` is the agent's true rotation, sent only in ``translation`` mode (the paper's
-  case 1, where rotations are known), so neighbours and the observer can use it.
+  case 1, where rotations are known), so neighbours and the observer can use it.  An agent
+  run with ``--robust pairwise`` adds ``"robust": [σ_t m, σ_r rad, threshold]`` (three positive
+  finite floats), the test it applies (:mod:`.robust`), so its neighbours can check they apply
+  the same one and the observer can name the dropped edges; without it the key is absent.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from dataclasses import dataclass
 import msgpack
 import numpy as np
 
+from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.geometry.rotation import rotation_dim
 from swarmpose.runtime.wire import (
     MAX_MEAS_BYTES,
@@ -68,6 +72,7 @@ class MeasurementSet:
     t: np.ndarray
     R: np.ndarray
     known_R: np.ndarray | None = None
+    robust: PairwiseTest | None = None
 
 
 def encode_state(agent: int, inc: int, k: int, t: np.ndarray, x: np.ndarray, stamp: float) -> bytes:
@@ -115,16 +120,29 @@ def decode_state(payload: bytes, key_id: int, dimension: int = 3) -> State | Rej
 
 def encode_measurements(
     agent: int, dimension: int, to: np.ndarray, t: np.ndarray, R: np.ndarray, *, estimator: str, mode: str, law: str,
-    consistency: str, known_R: np.ndarray | None = None,
+    consistency: str, known_R: np.ndarray | None = None, robust: PairwiseTest | None = None,
 ) -> bytes:
     """Pack an agent's raw measurements (one entry per measurement, repeats allowed) and its settings."""
     meas = [{"to": int(to[k]), "t": [float(v) for v in t[k]], "R": [float(v) for v in R[k].ravel()]}
             for k in range(len(to))]
-    return msgpack.packb({
+    msg = {
         "v": VERSION, "id": agent, "dimension": dimension, "estimator": estimator, "mode": mode, "law": law,
         "consistency": consistency, "meas": meas,
         "known_R": None if known_R is None else [float(v) for v in np.asarray(known_R).ravel()],
-    })
+    }
+    if robust is not None:
+        msg["robust"] = [float(robust.sigma_t), float(robust.sigma_r), float(robust.threshold)]
+    return msgpack.packb(msg)
+
+
+def _robust(value: object) -> PairwiseTest | Rejected:
+    """The announced pairwise test: three positive finite floats."""
+    numbers = floats(value, 3)
+    if isinstance(numbers, Rejected):
+        return numbers
+    if not bool(np.all(numbers > 0)):
+        return Rejected("type")
+    return PairwiseTest(float(numbers[0]), float(numbers[1]), float(numbers[2]))
 
 
 def decode_measurements(payload: bytes, key_id: int) -> MeasurementSet | Rejected:
@@ -157,5 +175,11 @@ def decode_measurements(payload: bytes, key_id: int) -> MeasurementSet | Rejecte
         if isinstance(decoded, Rejected):
             return decoded
         known = decoded
+    robust: PairwiseTest | None = None
+    if "robust" in msg:
+        test = _robust(msg["robust"])
+        if isinstance(test, Rejected):
+            return test
+        robust = test
     return MeasurementSet(id=msg["id"], dimension=d, estimator=msg["estimator"], mode=msg["mode"], law=msg["law"],
-                          consistency=msg["consistency"], to=to, t=t, R=R, known_R=known)
+                          consistency=msg["consistency"], to=to, t=t, R=R, known_R=known, robust=robust)

@@ -10,6 +10,13 @@ from swarmpose.runtime.flags import flag
 MODES = ("translation", "rotation", "pose")
 TRANSLATION_LAWS = ("21", "3a")
 CONSISTENCY_OPTIONS = ("raw", "pairwise", "broken-edge")
+# none: every edge is used; pairwise: edges failing the pairwise-disagreement test are dropped (robust.py)
+ROBUST_RULES = ("none", "pairwise")
+ROBUST_HELP = ("none: every edge; pairwise: drop the edges whose two directions disagree beyond the noise "
+               "model (χ² of the (19)/(20) disagreement, docs/robust-consensus.md)")
+THRESHOLD_HELP = "--robust pairwise: the largest χ² statistic of a kept edge (default: the 0.99 quantile, d + r dof)"
+NOISE_T_HELP = "--robust pairwise: translation noise σ per axis, m (default: the scenario's noise.t_std_m)"
+NOISE_R_HELP = "--robust pairwise: rotation noise σ per axis, degrees (default: the scenario's noise.r_std_deg)"
 
 
 @dataclass(frozen=True)
@@ -25,3 +32,7 @@ class ConsensusOptions:
                             choices=CONSISTENCY_OPTIONS)
     step_size: float | None = flag(None, "--step-size", "Euler step ε (default: the safe rule 1/(2·d_max))",
                                    metavar="EPS", parse=positive)
+    robust: str = flag("none", "--robust", ROBUST_HELP, choices=ROBUST_RULES)
+    threshold: float | None = flag(None, "--threshold", THRESHOLD_HELP, metavar="C2", parse=positive)
+    noise_t: float | None = flag(None, "--noise-t", NOISE_T_HELP, metavar="SIGMA", parse=positive)
+    noise_r: float | None = flag(None, "--noise-r", NOISE_R_HELP, metavar="DEG", parse=positive)

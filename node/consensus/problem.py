@@ -22,8 +22,10 @@ from swarmpose.consensus.law import (
     stack,
     step_size,
 )
+from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
+from swarmpose.problem.graph import components
 from swarmpose.problem.scenario import Scenario
 
 
@@ -52,9 +54,32 @@ class Problem:
         delta = self.stacked.rotation_offsets()
         return delta, self.equilibrium.formation(delta)
 
+    @property
+    def rejected(self) -> list[tuple[int, int]]:
+        """The edges the pairwise test dropped (:func:`rejected_edges`)."""
+        return rejected_edges(self.locals)
+
     def default_step_size(self) -> float:
         """:func:`swarmpose.consensus.law.step_size` of the graph's largest degree."""
         return step_size(int(self.stacked.degrees.max()))
+
+
+def rejected_edges(locals_: list[LocalMeasurements]) -> list[tuple[int, int]]:
+    """The dropped edges ``(a, b)``, ``a < b``, sorted; raises unless both agents of each dropped it."""
+    said = {(loc.agent, j) for loc in locals_ for j in loc.rejected}
+    one_sided = sorted((a, b) for a, b in said if (b, a) not in said)
+    if one_sided:
+        raise SwarmposeError(f"agents disagree on dropped edges: {one_sided} dropped by one side only")
+    return sorted((a, b) for a, b in said if a < b)
+
+
+def check_kept_graph(n: int, edges: np.ndarray, rejected: list[tuple[int, int]]) -> None:
+    """Theorem 3 needs the kept graph connected: a one-line error naming the parts otherwise."""
+    parts = components(n, edges[:, 0], edges[:, 1]) if len(edges) else [[v] for v in range(n)]
+    if len(parts) > 1:
+        shown = "; ".join(str(p) if len(p) <= 8 else f"[{p[0]}, … {len(p)} agents]" for p in parts[:4])
+        raise SwarmposeError(f"dropping the wrong edges {rejected} leaves the graph in {len(parts)} parts "
+                             f"({shown}): Theorem 3 needs it connected; raise --threshold")
 
 
 def default_law(consistency: str) -> str:
@@ -63,9 +88,11 @@ def default_law(consistency: str) -> str:
 
 
 def build_problem(
-    scenario: Scenario, mode: str = "pose", consistency: str = "pairwise", law: str | None = None
+    scenario: Scenario, mode: str = "pose", consistency: str = "pairwise", law: str | None = None,
+    robust: PairwiseTest | None = None,
 ) -> Problem:
-    """Process a scenario's measurements exactly as its agents would (:func:`locals_from_graph`)."""
+    """Process a scenario's measurements exactly as its agents would (:func:`locals_from_graph`),
+    with the pairwise test ``robust`` if given (the kept graph must stay connected)."""
     if scenario.owner is not None and not np.array_equal(scenario.owner, np.arange(scenario.n)):
         raise SwarmposeError("the consensus estimator needs one pose per agent; this scenario has an owner map")
     if scenario.n < 2:
@@ -81,8 +108,10 @@ def build_problem(
             )
         known = scenario.truth_R
         x0 = rotation.log(scenario.truth_R)
-    locals_ = locals_from_graph(scenario.measurements, consistency, known)
+    locals_ = locals_from_graph(scenario.measurements, consistency, known, robust)
     stacked = stack(locals_, scenario.n)
+    if robust is not None:
+        check_kept_graph(scenario.n, stacked.edges, rejected_edges(locals_))
     return Problem(mode=mode, law=law, consistency=consistency, locals=locals_, stacked=stacked,
                    equilibrium=Equilibrium(scenario.n, stacked.edges), t0=scenario.initial_t.astype(np.float64).copy(),
                    x0=x0, truth_t=scenario.truth_t, truth_R=scenario.truth_R)

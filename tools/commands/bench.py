@@ -17,6 +17,8 @@ from swarmpose.tools.bench.distributed import DistributedBench, bench_distribute
 from swarmpose.tools.bench.faults import FaultsBench, bench_faults
 from swarmpose.tools.bench.robust import RobustBench, bench_robust
 from swarmpose.tools.bench.robust import table as robust_table
+from swarmpose.tools.bench.robust_consensus import RobustConsensusBench, bench_robust_consensus
+from swarmpose.tools.bench.robust_consensus import table as robust_consensus_table
 from swarmpose.tools.bench.runtime import RuntimeBench, bench_runtime
 from swarmpose.tools.bench.simulate import STUDIES, SimulateBench, bench_simulate
 from swarmpose.tools.bench.soak import SoakBench, bench_soak
@@ -124,6 +126,15 @@ def _robust(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robust_consensus(args: argparse.Namespace) -> int:
+    doc = bench_robust_consensus(from_namespace(RobustConsensusBench, args), progress=_progress)
+    print(robust_consensus_table(doc))
+    if args.json:
+        write_atomically(args.json, json.dumps(doc, indent=1) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     parser = sub.add_parser("bench", help="run a benchmark and write its figures as JSON")
     bench_sub = parser.add_subparsers(dest="bench", metavar="BENCHMARK", required=True)
@@ -144,3 +155,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_flags(robust, RobustBench)
     robust.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
     robust.set_defaults(func=_robust)
+    rcons = bench_sub.add_parser("robust-consensus", help="consensus law with wrong edges: equilibrium displacement, "
+                                 "pairwise and residual statistics, the --robust pairwise rule's precision/recall")
+    add_flags(rcons, RobustConsensusBench)
+    rcons.add_argument("--json", default=None, metavar="PATH", type=output_file, help="write the figures as JSON")
+    rcons.set_defaults(func=_robust_consensus)

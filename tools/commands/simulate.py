@@ -69,6 +69,9 @@ def _print_consensus(doc: dict[str, Any]) -> None:
     print(f"{doc['scenario']}: {doc['mode']} mode{law}, {doc['consistency_option']} measurements, "
           f"{doc['schedule']} schedule, ε = {doc['step_size']:.4g}")
     print(f"  {doc['diagnosis']} ({doc['seconds']:.2f} s)")
+    if "rejected" in doc:
+        edges = ", ".join(f"({e['from']}, {e['to']})" for e in doc["rejected"]) or "none"
+        print(f"  dropped by the pairwise test: {edges}")
     print(f"  minimal consistency of the offsets: ‖Σδ_t‖ = {c['minimal_violation_t']:.3g}, "
           f"‖Σδ_x‖ = {c['minimal_violation_x']:.3g}")
     err = doc["error_to_truth"]

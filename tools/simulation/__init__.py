@@ -10,8 +10,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
+from swarmpose.consensus.options import (
+    CONSISTENCY_OPTIONS,
+    MODES,
+    NOISE_R_HELP,
+    NOISE_T_HELP,
+    ROBUST_HELP,
+    ROBUST_RULES,
+    THRESHOLD_HELP,
+    TRANSLATION_LAWS,
+)
 from swarmpose.consensus.problem import build_problem
+from swarmpose.consensus.robust import robust_test
 from swarmpose.gauss_newton.options import INITS, METHODS
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario
@@ -54,6 +64,10 @@ class SimulateOptions:
     gn_method: str = flag("block", "--gn-method", "block updates (--gn-schedule applies) or two-level: lock-step "
                           "PS with two-level CG (--drop applies)", choices=METHODS, group=GN)
     gap: float = flag(1e-6, "--gap", "converged when the relative cost gap is below GAP", group=GN, parse=positive)
+    robust: str = flag("none", "--robust", ROBUST_HELP, choices=ROBUST_RULES)
+    threshold: float | None = flag(None, "--threshold", THRESHOLD_HELP, metavar="C2", parse=positive)
+    noise_t: float | None = flag(None, "--noise-t", NOISE_T_HELP, metavar="SIGMA", parse=positive)
+    noise_r: float | None = flag(None, "--noise-r", NOISE_R_HELP, metavar="DEG", parse=positive)
     asynchronous: AsyncOptions = field(default_factory=AsyncOptions)
 
 
@@ -65,13 +79,17 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
     ``steps`` (consistent, just slow).  ``progress(text)`` is told how the run goes, now and then."""
     if options.estimator == "gauss-newton":
         return _simulate_gauss_newton(scenario, options, progress)
-    problem = build_problem(scenario, options.mode, options.consistency, options.translation_law)
+    robust = robust_test(options.robust, scenario.noise, scenario.dimension, options.threshold, options.noise_t,
+                         options.noise_r)
+    problem = build_problem(scenario, options.mode, options.consistency, options.translation_law, robust)
     if options.schedule == "sync":
         run = run_sync(problem, options.step_size, options.steps, options.tol, progress=progress)
     else:
         run = run_async(problem, options.step_size, options.steps, options.tol, options.asynchronous,
                         progress=progress)
     report = consensus_report(problem, run, source, options.steps, scenario.measurements)
+    if robust is not None:
+        report["rejected"] = [{"from": a, "to": b, "rule": "pairwise"} for a, b in problem.rejected]
     if run.converged:
         code = EXIT_CONVERGED
     elif run.diverged or not run.final.consistent:
