@@ -48,9 +48,10 @@ def test_chi2_quantile_matches_scipy(p: float, dof: int) -> None:
     assert chi2_quantile(p, dof) == pytest.approx(chi2.ppf(p, dof), rel=1e-9)
 
 
-def test_default_threshold_is_the_gnc_one() -> None:
-    assert default_threshold(2) == pytest.approx(gnc_threshold(2), rel=1e-12)
-    assert default_threshold(3) == pytest.approx(gnc_threshold(3), rel=1e-12)
+def test_default_threshold_is_the_0_9999_quantile_of_d_plus_r_dof() -> None:
+    assert default_threshold(2) == pytest.approx(chi2.ppf(0.9999, 3), rel=1e-9)
+    assert default_threshold(3) == pytest.approx(chi2.ppf(0.9999, 6), rel=1e-9)
+    assert chi2_quantile(0.99, 6) == pytest.approx(gnc_threshold(3), rel=1e-9)  # the centralized GNC's
 
 
 def _noisy_pairs(rng: np.random.Generator, d: int, sigma_t: float, sigma_r: float, count: int,
@@ -85,7 +86,8 @@ def test_covariance_matches_a_monte_carlo_of_the_noise_model(d: int) -> None:
 def test_inlier_statistic_is_chi2_with_d_plus_r_dof_at_the_paper_noise(d: int) -> None:
     rng = np.random.default_rng(5)
     sigma_t, sigma_r = math.sqrt(0.1), math.radians(math.sqrt(10.0))
-    test = PairwiseTest(sigma_t, sigma_r, default_threshold(d))
+    dof = d + rotation.rotation_dim(d)
+    test = PairwiseTest(sigma_t, sigma_r, chi2_quantile(0.99, dof))
     count = 20000
     s = np.empty(count)
     for k in range(count):
@@ -93,7 +95,6 @@ def test_inlier_statistic_is_chi2_with_d_plus_r_dof_at_the_paper_noise(d: int) -
         t = rng.uniform(-2, 2, (2, d))
         ta, Ra, tb, Rb = _noisy_pairs(rng, d, sigma_t, sigma_r, 1, t[0], R[0], t[1], R[1])
         s[k] = test.statistic(ta[0], Ra[0], tb[0], Rb[0])
-    dof = d + rotation.rotation_dim(d)
     assert s.mean() == pytest.approx(dof, rel=0.03)
     above = float(np.mean(s > test.threshold))
     assert abs(above - 0.01) < 4 * math.sqrt(0.01 * 0.99 / count)
@@ -123,18 +124,18 @@ def _corrupted(n: int = 60, seed: int = 2, fraction: float = 0.05) -> tuple[Scen
 def test_the_dropped_set_is_exactly_the_wrong_edges() -> None:
     clean, dirty, wrong = _corrupted()
     assert len(wrong) >= 5
-    strict = from_noise(dirty.noise, 3, threshold=chi2_quantile(1 - 1e-6, 6))
-    assert build_problem(dirty, "translation", robust=strict).rejected == wrong
-    # at the default 0.99 quantile every wrong edge is dropped, and about 1 % of the right ones with them
-    default = build_problem(dirty, "translation", robust=from_noise(dirty.noise, 3)).rejected
-    assert set(wrong) <= set(default)
-    assert len(set(default) - set(wrong)) <= 0.03 * (len(dirty.edges) - len(wrong))
+    assert build_problem(dirty, "translation", robust=from_noise(dirty.noise, 3)).rejected == wrong
+    # at the 0.99 quantile every wrong edge is dropped, and about 1 % of the right ones with them
+    loose = from_noise(dirty.noise, 3, threshold=chi2_quantile(0.99, 6))
+    dropped = build_problem(dirty, "translation", robust=loose).rejected
+    assert set(wrong) <= set(dropped)
+    assert 0 < len(set(dropped) - set(wrong)) <= 0.03 * (len(dirty.edges) - len(wrong))
 
 
 def test_dropping_the_wrong_edges_restores_the_outlier_free_equilibrium_of_the_kept_graph() -> None:
     clean, dirty, wrong = _corrupted()
-    strict = from_noise(dirty.noise, 3, threshold=chi2_quantile(1 - 1e-6, 6))
-    robust = build_problem(dirty, "translation", robust=strict)
+    robust = build_problem(dirty, "translation", robust=from_noise(dirty.noise, 3))
+    assert robust.rejected == wrong
     # the same kept edges taken from the clean scenario: the measurements of the kept edges are the clean ones
     keep = np.array([(min(i, j), max(i, j)) not in set(wrong)
                      for i, j in zip(clean.measurements.i.tolist(), clean.measurements.j.tolist(), strict=True)])
@@ -180,8 +181,7 @@ def test_agents_drop_the_same_edges_as_the_simulator_from_their_wire_payloads() 
     said = {(a, j) for a, e in agents.items() for j in e.rejected}
     assert all((j, a) in said for a, j in said)
     dropped = sorted((a, j) for a, j in said if a < j)
-    assert dropped == build_problem(dirty, "pose", robust=test).rejected
-    assert set(wrong) <= set(dropped)
+    assert dropped == build_problem(dirty, "pose", robust=test).rejected == wrong
 
 
 def test_an_agent_refuses_a_neighbour_with_another_test() -> None:
@@ -219,7 +219,7 @@ def test_flags_without_the_rule_and_a_missing_noise_model_are_errors() -> None:
 
 def test_the_observer_judge_names_the_dropped_edges_from_the_agents_payloads() -> None:
     clean, dirty, wrong = _corrupted()
-    test = from_noise(dirty.noise, 3, threshold=chi2_quantile(1 - 1e-6, 6))
+    test = from_noise(dirty.noise, 3)
     served = {a: accepted(decode_measurements(ConsensusEstimator(local_problem(dirty, a), robust=test).meas_payload(),
                                               a)) for a in dirty.agents()}
     judge = ConsensusJudge(served, dirty)

@@ -14,7 +14,7 @@ CONSISTENCY_OPTIONS = ("raw", "pairwise", "broken-edge")
 ROBUST_RULES = ("none", "pairwise")
 ROBUST_HELP = ("none: every edge; pairwise: drop the edges whose two directions disagree beyond the noise "
                "model (χ² of the (19)/(20) disagreement, docs/robust-consensus.md)")
-THRESHOLD_HELP = "--robust pairwise: the largest χ² statistic of a kept edge (default: the 0.99 quantile, d + r dof)"
+THRESHOLD_HELP = "--robust pairwise: the largest χ² statistic of a kept edge (default: the 0.9999 quantile, d + r dof)"
 NOISE_T_HELP = "--robust pairwise: translation noise σ per axis, m (default: the scenario's noise.t_std_m)"
 NOISE_R_HELP = "--robust pairwise: rotation noise σ per axis, degrees (default: the scenario's noise.r_std_deg)"
 

@@ -15,8 +15,8 @@ each direction independent), to first order ``e_t = n_ab + R_ab n_ba + B ε_ab``
     Σ = [[2σ_t² I + σ_r² B Bᵀ,  σ_r² B Cᵀ], [σ_r² C Bᵀ,  2σ_r² I]]
 
 (``B``, ``C`` evaluated at the measured values) and ``s = eᵀ Σ⁻¹ e`` is χ² with d + r degrees of
-freedom (3 in 2-D, 6 in 3-D).  An edge with ``s`` above the threshold (default the 0.99 quantile, as
-:func:`swarmpose.pgo.robust.default_threshold`) is dropped by both agents.
+freedom (3 in 2-D, 6 in 3-D).  An edge with ``s`` above the threshold (default the 0.9999 quantile,
+:data:`CONFIDENCE`) is dropped by both agents.
 
 **Why both agents drop the same edge**: each computes ``s`` by :func:`statistic` from the same four
 float64 values (msgpack carries them bit for bit) in the same order (lower id's measurement first),
@@ -44,8 +44,10 @@ from swarmpose.consensus.options import ROBUST_RULES
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation, so3
 
-# The χ² probability of the default threshold (the same as the centralized GNC's).
-CONFIDENCE = 0.99
+# The χ² probability of the default threshold: a right edge is dropped with probability 1e-4, where
+# the centralized GNC's 0.99 drops one in a hundred of them for no gain in recall (the wrong edges
+# score far above either quantile: docs/robust-consensus.md, "Precision and recall").
+CONFIDENCE = 0.9999
 
 
 def chi2_cdf(x: float, dof: int) -> float:
@@ -80,7 +82,7 @@ def chi2_quantile(p: float, dof: int) -> float:
 
 
 def default_threshold(dimension: int) -> float:
-    """``χ²⁻¹(0.99; d + r)``: 11.34 in 2-D, 16.81 in 3-D."""
+    """``χ²⁻¹(0.9999; d + r)``: 21.11 in 2-D, 27.86 in 3-D."""
     return chi2_quantile(CONFIDENCE, dimension + rotation.rotation_dim(dimension))
 
 

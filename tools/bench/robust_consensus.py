@@ -12,10 +12,11 @@ and then, all in this process:
 * **per-edge statistics against the noise model**: the pairwise disagreement ``s`` of
   :mod:`swarmpose.consensus.robust` (χ² with d + r degrees of freedom) and the residual of the edge
   at the corrupted equilibrium, ``‖t̂_j − t̂_i − ½(R̂_i t̃_ij − R̂_j t̃_ji)‖²/(σ_t²/2)`` (plus, in pose mode,
-  ``‖x̂_j − x̂_i − x̃'_ij‖²/(σ_r²/2)``), each compared with its χ² 0.99 quantile: the share of outliers
+  ``‖x̂_j − x̂_i − x̃'_ij‖²/(σ_r²/2)``), each compared with its χ² 0.9999 quantile: the share of outliers
   and of inliers above it;
-* **the rule** (``--robust pairwise``, default threshold): precision and recall of the dropped edges
-  against the side list of wrong ones, and whether the kept graph stayed connected.
+* **the rule** (``--robust pairwise``) at the default threshold (0.9999 quantile) and at 0.99: precision
+  and recall of the dropped edges against the side list of wrong ones, and whether the kept graph
+  stayed connected.
 """
 
 from __future__ import annotations
@@ -28,11 +29,11 @@ import numpy as np
 
 from swarmpose.consensus.law import rotate
 from swarmpose.consensus.problem import Problem, build_problem
-from swarmpose.consensus.robust import PairwiseTest, chi2_quantile, from_noise
+from swarmpose.consensus.robust import CONFIDENCE, PairwiseTest, chi2_quantile, from_noise
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.scenario import Scenario
-from swarmpose.runtime.arguments import non_negative_int
+from swarmpose.runtime.arguments import non_negative_int, positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.scenarios.corrupt import corrupt_scenario
 from swarmpose.tools.scenarios.generators import paper_ring, random_geometric
@@ -47,8 +48,19 @@ SCENARIOS: dict[str, Callable[[int], Scenario]] = {
 # The paper ring's only non-odometry edge is (0, 4): its two directions are the candidates, one is replaced.
 RING_FRACTION = 0.5
 SYNC_STEPS = 20000
-# The second threshold the rule is scored at: a per-edge false-drop rate of 1e-4 instead of 1e-2.
-STRICT_CONFIDENCE = 0.9999
+MODES = ("translation", "pose")
+# The second threshold the rule is scored at: the centralized GNC's quantile (false drops 1e-2 per edge).
+LOOSE_CONFIDENCE = 0.99
+
+
+def _modes(text: str) -> tuple[str, ...]:
+    """A comma-separated list of ``translation`` / ``pose``."""
+    import argparse
+
+    modes = tuple(m for m in text.split(",") if m)
+    if not modes or not set(modes) <= set(MODES):
+        raise argparse.ArgumentTypeError(f"expected modes among {','.join(MODES)}, got {text!r}")
+    return modes
 
 
 @dataclass(frozen=True)
@@ -56,18 +68,22 @@ class RobustConsensusBench:
     """``bench robust-consensus``: seeds per case."""
 
     seeds: int = flag(5, "--seeds", "seeds 0..N-1 per scenario and fraction", parse=non_negative_int)
+    modes: tuple[str, ...] = flag(MODES, "--modes", "consensus modes (comma-separated: translation,pose)",
+                                  parse=_modes, metavar="M,M")
+    steps: int = flag(SYNC_STEPS, "--steps", "pose mode: synchronous steps to reach the equilibrium",
+                      parse=positive_int)
 
 
 def _wrong_edges(outliers: list[dict[str, Any]]) -> set[tuple[int, int]]:
     return {(min(o["from"], o["to"]), max(o["from"], o["to"])) for o in outliers}
 
 
-def _equilibrium(problem: Problem) -> tuple[np.ndarray, np.ndarray] | None:
-    """The equilibrium the team reaches: closed form in translation mode, a sync run in pose mode."""
+def _equilibrium(problem: Problem, steps: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """The equilibrium the team reaches: closed form in translation mode, a sync run (≤ ``steps``) in pose mode."""
     if problem.mode == "translation":
         delta = problem.stacked.translation_offsets(problem.x0, problem.law)
         return problem.equilibrium.formation(delta), problem.x0
-    run = run_sync(problem, steps=SYNC_STEPS, tol=1e-9)
+    run = run_sync(problem, steps=steps, tol=1e-9)
     if not run.converged:
         return None
     return run.t - run.t.mean(axis=0), run.x
@@ -143,15 +159,15 @@ def _rule(dirty: Scenario, mode: str, test: PairwiseTest, wrong: set[tuple[int, 
             "connected": connected}
 
 
-def case(name: str, seed: int, fraction: float, add: bool, mode: str) -> dict[str, Any]:
+def case(name: str, seed: int, fraction: float, add: bool, mode: str, steps: int = SYNC_STEPS) -> dict[str, Any]:
     """One row: scenario ``name`` with seed, corruption, mode (module docstring)."""
     clean = SCENARIOS[name](seed)
     dirty, outliers = corrupt_scenario(clean, fraction, seed, add)
     test = from_noise(clean.noise, clean.dimension)
     wrong = _wrong_edges(outliers)
-    clean_eq = _equilibrium(build_problem(clean, mode))
+    clean_eq = _equilibrium(build_problem(clean, mode), steps)
     dirty_problem = build_problem(dirty, mode)
-    dirty_eq = _equilibrium(dirty_problem)
+    dirty_eq = _equilibrium(dirty_problem, steps)
     dof_res = clean.dimension + (0 if mode == "translation" else rotation.rotation_dim(clean.dimension))
     row: dict[str, Any] = {"scenario": name, "seed": seed, "fraction": fraction,
                            "corruption": "add" if add else "replace", "mode": mode,
@@ -160,12 +176,12 @@ def case(name: str, seed: int, fraction: float, add: bool, mode: str) -> dict[st
                            "pairwise": _shares(_pairwise(dirty, test), wrong, test.threshold)}
     if dirty_eq is not None:
         res = _edge_residuals(dirty_problem, dirty_eq[0], dirty_eq[1], test)
-        row["residual"] = _shares(res, wrong, chi2_quantile(0.99, dof_res))
+        row["residual"] = _shares(res, wrong, chi2_quantile(CONFIDENCE, dof_res))
     else:
         row["residual"] = None
     row["rule"] = _rule(dirty, mode, test, wrong)
-    strict = replace(test, threshold=chi2_quantile(STRICT_CONFIDENCE, test_dof(clean.dimension)))
-    row["rule_strict"] = _rule(dirty, mode, strict, wrong)
+    loose = replace(test, threshold=chi2_quantile(LOOSE_CONFIDENCE, test_dof(clean.dimension)))
+    row["rule_loose"] = _rule(dirty, mode, loose, wrong)
     return row
 
 
@@ -177,9 +193,9 @@ def bench_robust_consensus(options: RobustConsensusBench,
         fractions = (RING_FRACTION,) if name.startswith("paper-ring") else FRACTIONS
         for fraction in fractions:
             for add in (False, True):
-                for mode in ("translation", "pose"):
+                for mode in options.modes:
                     for seed in range(options.seeds):
-                        row = case(name, seed, fraction, add, mode)
+                        row = case(name, seed, fraction, add, mode, options.steps)
                         rows.append(row)
                         if progress is not None:
                             progress(row)
@@ -207,9 +223,9 @@ def _pool(rows: list[dict[str, Any]]) -> dict[str, Any]:
         return float(np.mean(vals)) if vals else None
 
     disp = [r["displacement"]["t_max_m"] for r in rows if r["displacement"]["t_max_m"] is not None]
-    strict = _scores(rows, "rule_strict")
-    return {"runs": len(rows), **_scores(rows, "rule"), "strict_precision": strict["precision"],
-            "strict_recall": strict["recall"], "strict_disconnected_runs": strict["disconnected_runs"],
+    loose = _scores(rows, "rule_loose")
+    return {"runs": len(rows), **_scores(rows, "rule"), "loose_precision": loose["precision"],
+            "loose_recall": loose["recall"], "loose_disconnected_runs": loose["disconnected_runs"],
             "pairwise_outliers_above": mean("pairwise", "outliers_above"),
             "pairwise_inliers_above": mean("pairwise", "inliers_above"),
             "residual_outliers_above": mean("residual", "outliers_above"),
@@ -234,14 +250,15 @@ def table(doc: dict[str, Any]) -> str:
     def f(v: Any, fmt: str = ".2f") -> str:
         return "–" if v is None else format(v, fmt)
 
-    lines = ["| scenario | wrong | corruption | mode | runs | precision / recall (0.99) | precision / recall "
-             "(0.9999) | split | outliers / inliers above (pairwise) | outliers / inliers above (residual) | "
+    lines = ["| scenario | wrong | corruption | mode | runs | precision / recall (0.9999, default) | "
+             "precision / recall (0.99) | split | outliers / inliers above (pairwise, 0.9999) | "
+             "outliers / inliers above (residual, 0.9999) | "
              "max displacement m (median) | not converged |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in doc["summary"]:
         lines.append(f"| {s['scenario']} | {s['fraction']:g} | {s['corruption']} | {s['mode']} | {s['runs']} | "
-                     f"{f(s['precision'])} / {f(s['recall'])} | {f(s['strict_precision'])} / "
-                     f"{f(s['strict_recall'])} | {s['disconnected_runs']}, {s['strict_disconnected_runs']} | "
+                     f"{f(s['precision'])} / {f(s['recall'])} | {f(s['loose_precision'])} / "
+                     f"{f(s['loose_recall'])} | {s['disconnected_runs']}, {s['loose_disconnected_runs']} | "
                      f"{f(s['pairwise_outliers_above'])} / "
                      f"{f(s['pairwise_inliers_above'], '.3f')} | {f(s['residual_outliers_above'])} / "
                      f"{f(s['residual_inliers_above'], '.3f')} | {f(s['displacement_t_max_m_median'], '.3g')} | "
