@@ -9,7 +9,9 @@ import pytest
 from swarmpose.geometry import so2, so3
 from swarmpose.geometry.rotation import retract, s_vector, skew_jacobian
 from swarmpose.pgo.cost import FULL, ISOTROPIC, full_residuals, objective
-from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT, BlockSystem, linearise
+from swarmpose.pgo.laplacian import LaplacianSystem
+from swarmpose.pgo.linalg import SparseCholesky
+from swarmpose.pgo.linearise import LEVER_ESTIMATE, LEVER_MEASUREMENT, BlockSystem, Linearisation, linearise
 from swarmpose.problem.graph import PoseGraph
 from tests.test_pgo_cost import random_graph
 
@@ -95,6 +97,66 @@ def test_block_system_matches_a_dense_loop_on_a_subset() -> None:
     keep = np.repeat(free, b)
     assert np.allclose(H.toarray(), H_dense[np.ix_(keep, keep)], rtol=1e-12, atol=1e-10)
     assert np.allclose(g, g_dense[keep], rtol=1e-12, atol=1e-10)
+
+
+def _dense_normal_equations(graph: PoseGraph, lin: Linearisation, free: np.ndarray,
+                            b: int) -> tuple[np.ndarray, np.ndarray]:
+    """H and g summed edge by edge into dense arrays, reduced to the free poses."""
+    H = np.zeros((graph.n * b, graph.n * b))
+    g = np.zeros(graph.n * b)
+    for k in range(graph.m):
+        J, W, r = lin.jacobian[k], lin.weight[k], lin.residual[k]
+        idx = np.r_[graph.i[k] * b : graph.i[k] * b + b, graph.j[k] * b : graph.j[k] * b + b]
+        H[np.ix_(idx, idx)] += J.T @ W @ J
+        g[idx] += J.T @ W @ r
+    keep = np.repeat(free, b)
+    return H[np.ix_(keep, keep)], g[keep]
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_block_values_at_their_elements_equal_the_dense_loop(d: int) -> None:
+    """``assemble_blocks`` puts every element of H once, at ``elements``, with the dense per-edge sum's value;
+    a factorisation from those elements, given in a shuffled order, solves like a dense solve."""
+    rng = np.random.default_rng(7 + d)
+    graph, t, R = random_graph(rng, n=12, loops=15, d=d)
+    free = np.ones(graph.n, dtype=bool)
+    free[[0, 5]] = False
+    lin = linearise(graph, t, R, ISOTROPIC)
+    b = d + (1 if d == 2 else 3)
+    system = BlockSystem(graph.n, graph.i, graph.j, free, b)
+    values, g = system.assemble_blocks(lin)
+    rows, cols = system.elements
+    H_ref, g_ref = _dense_normal_equations(graph, lin, free, b)
+    assert len(set(zip(rows.tolist(), cols.tolist(), strict=True))) == rows.size
+    H = np.zeros_like(H_ref)
+    H[rows, cols] = values
+    assert np.allclose(H, H_ref, rtol=1e-12, atol=1e-10)
+    assert np.allclose(g, g_ref, rtol=1e-12, atol=1e-10)
+    assert np.array_equal(system.blocks_csr(values).toarray(), H)
+    shuffle = rng.permutation(rows.size)
+    factor = SparseCholesky.from_elements(rows[shuffle], cols[shuffle], system.size, values[shuffle])
+    expected = np.linalg.solve(H_ref, g_ref)
+    assert np.allclose(factor.solve(g), expected, rtol=1e-9, atol=1e-12 * np.abs(expected).max())
+
+
+def test_laplacians_sharing_one_analysis_solve_as_separate_ones() -> None:
+    """τ- and κ-Laplacian on one symbolic analysis, solved alternately: the same values as two
+    separate factorisations, bit for bit, and as a dense solve of the reduced weighted Laplacian."""
+    rng = np.random.default_rng(11)
+    graph, _, _ = random_graph(rng, n=15, loops=20)
+    free = np.ones(graph.n, dtype=bool)
+    free[0] = False
+    tau = LaplacianSystem(graph.n, graph.i, graph.j, graph.tau, free)
+    kappa = tau.reweighted(graph.kappa)
+    alone = LaplacianSystem(graph.n, graph.i, graph.j, graph.kappa, free)
+    c = rng.normal(size=(graph.m, 3))
+    for system, weights in ((tau, graph.tau), (kappa, graph.kappa), (tau, graph.tau), (kappa, graph.kappa)):
+        L = graph.laplacian(weights).toarray()[np.ix_(free, free)]
+        A = graph.incidence(None).toarray()[:, free]
+        expected = np.linalg.solve(L, A.T @ (weights[:, None] * c))
+        assert np.allclose(system.solve(c), expected, rtol=1e-10, atol=1e-12)
+    assert np.array_equal(kappa.solve(c), alone.solve(c))
+    assert np.array_equal(tau.solve(c), LaplacianSystem(graph.n, graph.i, graph.j, graph.tau, free).solve(c))
 
 
 def test_full_information_refuses_the_measurement_lever() -> None:

@@ -191,6 +191,6 @@ def test_closed_form_normal_equations_equal_the_linearisation(d: int, lever: str
     at = model.evaluate(t, R)
     H, g = model.normal_equations(at)
     assert at.cost == pytest.approx(loop_cost(graph, t, R), rel=1e-12)
-    H_dense, H_ref_dense = system.csr(H).toarray(), H_ref.toarray()
+    H_dense, H_ref_dense = system.blocks_csr(H).toarray(), H_ref.toarray()
     assert np.abs(H_dense - H_ref_dense).max() <= 1e-12 * np.abs(H_ref_dense).max()
     assert np.abs(g - g_ref).max() <= 1e-12 * np.abs(g_ref).max()

@@ -23,7 +23,9 @@ def exp(theta: np.ndarray | float) -> np.ndarray:
     """``(..., 2, 2)`` rotation matrices of yaw angles ``(...)``."""
     theta = np.asarray(theta, dtype=np.float64)
     c, s = np.cos(theta), np.sin(theta)
-    return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
+    R = np.empty(theta.shape + (2, 2))
+    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
+    return R
 
 
 def log(R: np.ndarray) -> np.ndarray:

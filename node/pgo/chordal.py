@@ -34,12 +34,13 @@ def chordal_rotations(graph: PoseGraph, R_fixed: np.ndarray, free: np.ndarray,
     jacobian = np.concatenate([-Rt, np.broadcast_to(np.eye(d), (m, d, d))], axis=2)  # ∂/∂[X_i, X_j]
     weight = graph.kappa[:, None, None] * np.eye(d)
     system = BlockSystem(graph.n, graph.i, graph.j, free, d, pattern)
-    H = system.hessian(jacobian, weight)
+    WJ = weight @ jacobian
+    H = system.sum_blocks(np.swapaxes(jacobian, 1, 2) @ WJ)
     # Residual at X_free = 0: the fixed ends' terms, −R̃ᵀX_i and X_j (each (d, d), columns = RHS).
     X_fixed = np.where(free[:, None, None], 0.0, np.swapaxes(np.asarray(R_fixed, dtype=np.float64), 1, 2))
     residual = X_fixed[graph.j] - Rt @ X_fixed[graph.i]
-    g = system.gradient(jacobian, weight, residual)
-    X = -SparseCholesky(H, auto=True).solve(g)
+    g = system.sum_gradient(np.swapaxes(WJ, 1, 2) @ residual)
+    X = -SparseCholesky.from_elements(*system.elements, system.size, H, auto=True).solve(g)
     R = np.array(R_fixed, dtype=np.float64, copy=True)
     R[free] = np.swapaxes(X.reshape(-1, d, d), 1, 2)
     R[free] = project(R[free])

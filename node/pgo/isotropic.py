@@ -66,8 +66,8 @@ class IsotropicSystem:
         return Evaluation(t, R, cost, (frames, R_j, difference if self._lever == LEVER_ESTIMATE else rotated, r_t))
 
     def normal_equations(self, at: Evaluation) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, g)`` of the module docstring at an evaluated estimate, H as its CSR values on the
-        system's structure; the step is ``−H⁻¹g``."""
+        """``(H, g)`` of the module docstring at an evaluated estimate, H as its block values
+        (:meth:`BlockSystem.sum_blocks`); the step is ``−H⁻¹g``."""
         frames, R_j, arm, r_t = at.reuse
         d, b = self._d, self._b
         r_r = -s_vector(frames @ np.swapaxes(R_j, 1, 2))
@@ -87,4 +87,4 @@ class IsotropicSystem:
         gk[:, d:b] = (tMt @ r_t[:, :, None])[:, :, 0] - k_rr
         gk[:, b : b + d] = t_rt
         gk[:, b + d :] = k_rr
-        return self._system.sum_hessian(Hk), self._system.sum_gradient(gk)
+        return self._system.sum_blocks(Hk), self._system.sum_gradient(gk)

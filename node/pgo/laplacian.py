@@ -10,6 +10,8 @@ for a connected graph (Remark 1); it is factorised once and reused for every rig
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -24,6 +26,7 @@ class LaplacianSystem:
     Built on the graph's :class:`~swarmpose.pgo.pattern.PosePattern` (``pattern``, when the caller
     has it): with one scalar unknown a pose and ``J_k = [−1, 1]``, ``A_fᵀWA_f = Σ_k w_kJ_kᵀJ_k`` and
     ``A_fᵀWc = Σ_k J_kᵀw_kc_k`` are :class:`~swarmpose.pgo.linearise.BlockSystem` sums.
+    :meth:`reweighted` gives the system of other weights on the same analysis.
     """
 
     def __init__(self, n: int, i: np.ndarray, j: np.ndarray, weights: np.ndarray, free: np.ndarray,
@@ -31,14 +34,29 @@ class LaplacianSystem:
         self.free = np.asarray(free, dtype=bool)
         self._system = BlockSystem(n, i, j, self.free, 1, pattern)
         self._i, self._j = np.asarray(i), np.asarray(j)
+        self._weigh(weights, None)
+
+    def _weigh(self, weights: np.ndarray, shared: SparseCholesky | None) -> None:
+        """Set the weights: ``w_kJ_k``, the matrix's values and their factorisation (on ``shared``'s analysis)."""
         w = np.asarray(weights, dtype=np.float64)
         self._wJ = w[:, None] * np.array([-1.0, 1.0])  # w_k·J_k, (m, 2)
-        self._data = self._system.sum_hessian(self._gram_blocks(w))
-        self.factor = SparseCholesky.from_csr(self._system.indptr, self._system.indices, self._data, auto=True)
+        self._data = self._system.sum_blocks(self._gram_blocks(w))
+        if shared is None:
+            self.factor = SparseCholesky.from_elements(*self._system.elements, self._system.size, self._data, auto=True)
+        else:
+            self.factor = shared.sharing(self._data)
+
+    def reweighted(self, weights: np.ndarray) -> LaplacianSystem:
+        """The system of the same graph and free set with ``weights`` (κ for τ), sharing this one's
+        pattern and symbolic analysis (:meth:`SparseCholesky.sharing
+        <swarmpose.pgo.linalg.SparseCholesky.sharing>`): its pattern is the same, only the values differ."""
+        other = copy.copy(self)
+        other._weigh(weights, self.factor)
+        return other
 
     @property
     def matrix(self) -> sp.csr_matrix:
-        """``A_fᵀWA_f`` (CSR)."""
+        """``A_fᵀWA_f`` (CSR; with scalar blocks the block values are in CSR order)."""
         return self._system.csr(self._data)
 
     @staticmethod

@@ -14,6 +14,7 @@ the choice of CHOLMOD (cvxopt's wheel) over cholespy, SuperLU, QDLDL and PARDISO
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -53,36 +54,54 @@ class SparseCholesky:
     (``indptr``/``indices``) and repeats the numeric factorisation only, reusing the ordering
     (CHOLMOD's AMD) and the supernodes; the values are copied into the existing CHOLMOD matrix
     through a permutation computed once, which avoids rebuilding it from triplets.
-    :meth:`from_csr` and :meth:`refactor_data` take the CSR arrays themselves (no scipy matrix);
-    ``auto`` lets CHOLMOD choose a simplicial factorisation (module docstring).
+    :meth:`from_csr` and :meth:`refactor_data` take the CSR arrays themselves (no scipy matrix),
+    :meth:`from_elements` the matrix's stored elements in any order (``data`` then in that order);
+    ``auto`` lets CHOLMOD choose a simplicial factorisation (module docstring).  :meth:`sharing`
+    factorises other values of the same structure on the same analysis and storage.
     """
 
     def __init__(self, A: sp.spmatrix, auto: bool = False) -> None:
         A = sp.csr_matrix(A)
-        self._analyse(A.indptr, A.indices, auto)
+        self._analyse(np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)), A.indices, A.shape[0], auto)
         self.refactor_data(A.data)
 
     @classmethod
     def from_csr(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, auto: bool = False) -> SparseCholesky:
         """The factorisation of the symmetric matrix with CSR arrays ``indptr``, ``indices``, ``data``."""
+        n = len(indptr) - 1
+        return cls.from_elements(np.repeat(np.arange(n), np.diff(indptr)), indices, n, data, auto)
+
+    @classmethod
+    def from_elements(cls, rows: np.ndarray, cols: np.ndarray, n: int, data: np.ndarray,
+                      auto: bool = False) -> SparseCholesky:
+        """The factorisation of the symmetric n×n matrix whose stored elements (both triangles, each
+        once, any order) are ``(rows[k], cols[k]) = data[k]``; :meth:`refactor_data` then takes
+        values in that order."""
         factor = cls.__new__(cls)
-        factor._analyse(indptr, indices, auto)
+        factor._analyse(rows, cols, n, auto)
         return factor.refactor_data(data)
 
-    def _analyse(self, indptr: np.ndarray, indices: np.ndarray, auto: bool) -> None:
-        """The CHOLMOD matrix of the upper triangle, the map from CSR values onto it, the symbolic analysis."""
-        self.n = len(indptr) - 1
-        rows = np.repeat(np.arange(self.n), np.diff(indptr))
-        upper = np.flatnonzero(indices >= rows)
+    def _analyse(self, rows: np.ndarray, cols: np.ndarray, n: int, auto: bool) -> None:
+        """The CHOLMOD matrix of the upper triangle, the map from the values onto it, the symbolic analysis."""
+        self.n = n
+        upper = np.flatnonzero(cols >= rows)
         self._matrix = cvxopt.spmatrix(
             cvxopt.matrix(np.arange(1.0, upper.size + 1.0)),
-            cvxopt.matrix(np.asarray(indices, dtype=np.int64)[upper]),
-            cvxopt.matrix(rows[upper]),
-            (self.n, self.n),
+            cvxopt.matrix(np.asarray(cols, dtype=np.int64)[upper]),
+            cvxopt.matrix(np.asarray(rows, dtype=np.int64)[upper]),
+            (n, n),
         )
         self._take = upper[np.array(self._matrix.V, dtype=np.int64).ravel() - 1]
         with _cholmod_options(supernodal=AUTO if auto else SUPERNODAL):
             self._factor = cholmod.symbolic(self._matrix)
+        self._holder: list[SparseCholesky] = [self]  # whose values the CHOLMOD factor holds
+
+    def sharing(self, data: np.ndarray) -> SparseCholesky:
+        """The factorisation of the values ``data`` of this one's structure that shares its
+        symbolic analysis and CHOLMOD storage (no second analysis: the τ- and κ-Laplacians of one
+        solve).  The factor holds the values of whichever of the two was factorised last; the other
+        repeats its numeric factorisation when it next solves, which gives the same factor again."""
+        return copy.copy(self).refactor_data(data)
 
     def _numeric(self) -> None:
         try:
@@ -97,13 +116,21 @@ class SparseCholesky:
         return self.refactor_data(A.data)
 
     def refactor_data(self, data: np.ndarray) -> SparseCholesky:
-        """Numeric (re)factorisation for the CSR values ``data`` of the structure given at construction."""
-        self._matrix.V = cvxopt.matrix(np.asarray(data, dtype=np.float64)[self._take])
-        self._numeric()
+        """Numeric (re)factorisation for the values ``data`` (CSR or element order, as at construction)."""
+        self._values = cvxopt.matrix(np.asarray(data, dtype=np.float64)[self._take])
+        self._load()
         return self
+
+    def _load(self) -> None:
+        """Numeric factorisation of this object's values into the (possibly shared) factor."""
+        self._matrix.V = self._values
+        self._numeric()
+        self._holder[0] = self
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         """``A⁻¹·b`` for ``(n,)`` or ``(n, k)`` right-hand sides."""
+        if self._holder[0] is not self:
+            self._load()
         b = np.asarray(b, dtype=np.float64)
         B = cvxopt.matrix(b.reshape(self.n, -1))
         cholmod.solve(self._factor, B)

@@ -110,9 +110,10 @@ class BlockSystem:
     Unknowns are ordered pose-major over the free poses: ``[x_{f_0}, x_{f_1}, …]``.  ``pattern``
     is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for the same free set, when the
     caller has it (one solve shares it between its systems); each of its entries becomes a
-    ``block × block`` block here.  ``indptr``/``indices`` are the CSR structure of every matrix
-    assembled (with both triangles), for :meth:`SparseCholesky.from_csr
-    <swarmpose.pgo.linalg.SparseCholesky.from_csr>` on :meth:`sum_hessian`'s values.
+    ``block × block`` block here.  :meth:`sum_blocks` gives a matrix as its block values, whose
+    coordinates are ``elements`` (for :meth:`SparseCholesky.from_elements
+    <swarmpose.pgo.linalg.SparseCholesky.from_elements>`); :meth:`sum_hessian` as CSR values, on the
+    structure ``indptr``/``indices`` (both triangles), for scipy matrices.
     """
 
     def __init__(self, n: int, i: np.ndarray, j: np.ndarray, free: np.ndarray, block: int,
@@ -123,7 +124,21 @@ class BlockSystem:
         self.free = self.pattern.free
         self.column = self.pattern.column
         self.size = self._maps.size
-        self.indptr, self.indices = self._maps.indptr, self._maps.indices
+
+    @property
+    def elements(self) -> tuple[np.ndarray, np.ndarray]:
+        """Row and column of each block value (:meth:`sum_blocks`)."""
+        return self._maps.elements
+
+    @property
+    def indptr(self) -> np.ndarray:
+        """CSR row pointers of the matrices of :meth:`sum_hessian`."""
+        return self._maps.csr[0]
+
+    @property
+    def indices(self) -> np.ndarray:
+        """CSR column indices of the matrices of :meth:`sum_hessian`."""
+        return self._maps.csr[1]
 
     def hessian(self, jacobian: np.ndarray, weight: np.ndarray) -> sp.csr_matrix:
         """``H = Σ_k J_kᵀW_kJ_k`` over the free poses (symmetric, CSR); J ``(m, b', 2b)``."""
@@ -136,27 +151,37 @@ class BlockSystem:
 
     def assemble(self, lin: Linearisation) -> tuple[sp.csr_matrix, np.ndarray]:
         """The Gauss–Newton normal equations ``(H, g)`` of a linearisation; the step is ``−H⁻¹g``."""
+        H, g = self.assemble_blocks(lin)
+        return self.blocks_csr(H), g
+
+    def assemble_blocks(self, lin: Linearisation) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`assemble` with H as its block values (:meth:`sum_blocks`)."""
         WJ = lin.weight @ lin.jacobian
-        return self.csr(self.sum_hessian(np.swapaxes(lin.jacobian, 1, 2) @ WJ)), self._gradient(WJ, lin.residual)
+        return self.sum_blocks(np.swapaxes(lin.jacobian, 1, 2) @ WJ), self._gradient(WJ, lin.residual)
 
     def csr(self, data: np.ndarray) -> sp.csr_matrix:
         """The matrix of this pattern with CSR values ``data``."""
         return sp.csr_matrix((data, self.indices, self.indptr), shape=(self.size, self.size))
 
-    def sum_hessian(self, Hk: np.ndarray) -> np.ndarray:
-        """The CSR values of ``H = Σ_k H_k`` over the free poses, from per-measurement ``H_k``
-        ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
-        maps = self._maps
+    def blocks_csr(self, values: np.ndarray) -> sp.csr_matrix:
+        """The matrix of this pattern with block values ``values`` (:meth:`sum_blocks`)."""
+        return self.csr(values[self._maps.csr[2]])
+
+    def sum_blocks(self, Hk: np.ndarray) -> np.ndarray:
+        """The block values of ``H = Σ_k H_k`` over the free poses (at :attr:`elements`), from
+        per-measurement ``H_k`` ``(m, 2b, 2b)`` on ``[x_i, x_j]``."""
         bins = self.pattern.entries * self.block * self.block
-        return np.bincount(maps.scatter, weights=Hk.ravel(), minlength=bins + 1)[maps.order]
+        return np.bincount(self._maps.scatter, weights=Hk.ravel(), minlength=bins + 1)[:bins]
+
+    def sum_hessian(self, Hk: np.ndarray) -> np.ndarray:
+        """The CSR values of ``H = Σ_k H_k`` (:meth:`sum_blocks` in CSR order)."""
+        return self.sum_blocks(Hk)[self._maps.csr[2]]
 
     def sum_gradient(self, gk: np.ndarray) -> np.ndarray:
         """``g = Σ_k g_k`` over the free poses from per-measurement ``g_k`` ``(m, 2b)`` → ``(size,)``,
         or ``(m, 2b, q)`` → ``(size, q)``."""
         q = gk.shape[2] if gk.ndim == 3 else 1
-        scatter = self._maps.gradient_scatter
-        if q > 1:
-            scatter = (scatter[:, None] * q + np.arange(q)).ravel()
+        scatter = self._maps.gradient_scatter_of(q)
         g = np.bincount(scatter, weights=gk.ravel(), minlength=(self.size + 1) * q)[: self.size * q]
         return g.reshape(self.size, q) if gk.ndim == 3 else g
 

@@ -11,31 +11,74 @@ system cost more than the solves (``docs/solvers.md``, "Small graphs").
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
 
 import numpy as np
 
 
-@dataclass(frozen=True)
 class BlockMaps:
-    """The pattern with each entry a ``block × block`` block: its CSR structure and the index maps
-    that sum per-measurement blocks into it with one ``np.bincount``.
+    """The pattern with each entry a ``block × block`` block: the index maps that sum per-measurement
+    blocks into it with one ``np.bincount``, the coordinates of its elements and its CSR structure.
 
-    ``order[p]`` is the element of the flattened ``(entries, b, b)`` block values (row-major in a
-    block) at CSR position p.  ``scatter`` sends element ``(k, p, a, q, c)`` of per-measurement
-    products ``(m, 2b, 2b)`` on ``[x_i, x_j]`` (p, q ∈ {i, j}) to element (a, c) of the block of
-    (p, q) in that flattened array, or to the spare index ``entries·b²`` when p or q is fixed;
+    The *block values* are the flattened ``(entries, b, b)`` array of the blocks (row-major in a
+    block).  ``scatter`` sends element ``(k, p, a, q, c)`` of per-measurement products
+    ``(m, 2b, 2b)`` on ``[x_i, x_j]`` (p, q ∈ {i, j}) to element (a, c) of the block of (p, q) in
+    the block values, or to the spare index ``entries·b²`` when p or q is fixed;
     ``gradient_scatter`` sends element ``(k, p, a)`` of ``(m, 2b)`` to unknown a of end p, or to
-    the spare index ``size``.
+    the spare index ``size``.  :attr:`elements` are the row and column of every block value (what a
+    factorisation needs, :meth:`SparseCholesky.from_elements
+    <swarmpose.pgo.linalg.SparseCholesky.from_elements>`); :attr:`csr` the CSR structure and
+    ``order``, the block value at each CSR position (for scipy matrices).  Both are computed on
+    first use: a solve factorises block values and never needs the CSR form.
     """
 
-    block: int
-    size: int
-    indptr: np.ndarray
-    indices: np.ndarray
-    order: np.ndarray
-    scatter: np.ndarray
-    gradient_scatter: np.ndarray
+    def __init__(self, pattern: PosePattern, block: int, scatter: np.ndarray, gradient_scatter: np.ndarray) -> None:
+        self.block = block
+        self.size = pattern.size * block
+        self.scatter = scatter
+        self.gradient_scatter = gradient_scatter
+        self._pattern = pattern
+        self._gradients = {1: gradient_scatter}
+
+    def gradient_scatter_of(self, q: int) -> np.ndarray:
+        """``gradient_scatter`` for q right-hand sides ``(m, 2b, q)``: element ``(k, p, a, s)`` to column s
+        of unknown a of end p (spare row ``size``); kept, since RS and the positions solve every iteration."""
+        if q not in self._gradients:
+            self._gradients[q] = (self.gradient_scatter[:, None] * q + np.arange(q)).ravel()
+        return self._gradients[q]
+
+    @functools.cached_property
+    def elements(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, cols)`` of the block values: element (a, c) of entry (u, v) is ``(u·b + a, v·b + c)``."""
+        b, p = self.block, self._pattern
+        if b == 1:
+            return p.row, p.col
+        a = np.arange(b)
+        rows = (p.row[:, None] * b + a)[:, :, None]
+        cols = (p.col[:, None] * b + a)[:, None, :]
+        shape = (p.entries, b, b)
+        return np.broadcast_to(rows, shape).ravel(), np.broadcast_to(cols, shape).ravel()
+
+    @functools.cached_property
+    def csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(indptr, indices, order)``: the CSR structure and the block value at each CSR position."""
+        b, p = self.block, self._pattern
+        if b == 1:
+            return p.indptr, p.col, np.arange(p.entries)
+        bb = b * b
+        length = np.diff(p.indptr)
+        # Element (a, c) of the block of entry e = (r, ·), the k-th of row r: block row r fills rows
+        # r·b … r·b + b − 1, each b·length[r] long, so it sits at b²·indptr[r] + a·b·length[r] + k·b + c.
+        first = p.indptr[p.row]
+        start = (bb * first + (np.arange(p.entries) - first) * b)[:, None, None]
+        a, c = np.arange(b)[:, None], np.arange(b)[None, :]
+        where = (start + a * b * length[p.row][:, None, None] + c).ravel()
+        order = np.empty(p.entries * bb, dtype=np.int64)
+        order[where] = np.arange(p.entries * bb)
+        indices = np.empty(p.entries * bb, dtype=np.int64)
+        indices[where] = np.broadcast_to(p.col[:, None, None] * b + c, (p.entries, b, b)).ravel()
+        row_start = bb * p.indptr[:-1, None] + a.T * b * length[:, None]
+        return np.append(row_start.ravel(), p.entries * bb), indices, order
 
 
 class PosePattern:
@@ -62,6 +105,10 @@ class PosePattern:
         self.entries = unique.size
         self.row, self.col = unique // self.size, unique % self.size
         self.indptr = np.searchsorted(self.row, np.arange(self.size + 1))
+        # Entry of (i_k, i_k), (i_k, j_k), (j_k, i_k), (j_k, j_k), or the spare index ``entries``.
+        self._target = np.full((self.ci.size, 4), self.entries, dtype=np.int64)
+        self._target[self.keep] = self.slot
+        self._ends = np.stack([self.ci, self.cj], axis=1)
         self._blocks: dict[int, BlockMaps] = {}
 
     def blocks(self, block: int) -> BlockMaps:
@@ -72,23 +119,10 @@ class PosePattern:
         return self._blocks[block]
 
     def _expand(self, b: int) -> BlockMaps:
-        bb, m = b * b, self.ci.size
-        length = np.diff(self.indptr)
-        # Element (a, c) of the block of entry e = (r, ·), the k-th of row r: block row r fills rows
-        # r·b … r·b + b − 1, each b·length[r] long, so it sits at b²·indptr[r] + a·b·length[r] + k·b + c.
-        start = (bb * self.indptr[self.row] + (np.arange(self.entries) - self.indptr[self.row]) * b)[:, None, None]
-        a, c = np.arange(b)[:, None], np.arange(b)[None, :]
-        where = (start + a * b * length[self.row][:, None, None] + c).ravel()
-        order = np.empty(self.entries * bb, dtype=np.int64)
-        order[where] = np.arange(self.entries * bb)
-        indices = np.empty(self.entries * bb, dtype=np.int64)
-        indices[where] = np.broadcast_to(self.col[:, None, None] * b + c, (self.entries, b, b)).ravel()
-        row_start = bb * self.indptr[:-1, None] + a.T * b * length[:, None]
-        indptr = np.append(row_start.ravel(), self.entries * bb)
-        target = np.full((m, 4), self.entries, dtype=np.int64)
-        target[self.keep] = self.slot
-        inner = (a * b + c).reshape(1, 1, b, 1, b)
-        scatter = (target.reshape(m, 2, 1, 2, 1) * bb + inner).ravel()
-        ends = np.stack([self.ci, self.cj], axis=1)[:, :, None]
-        gradient = np.where(ends >= 0, ends * b + np.arange(b), self.size * b).ravel()
-        return BlockMaps(b, self.size * b, indptr, indices, order, scatter, gradient)
+        m = self.ci.size
+        a = np.arange(b)
+        inner = (a[:, None] * b + a).reshape(1, 1, b, 1, b)
+        scatter = (self._target.reshape(m, 2, 1, 2, 1) * (b * b) + inner).ravel()
+        ends = self._ends[:, :, None]
+        gradient = np.where(ends >= 0, ends * b + a, self.size * b).ravel()
+        return BlockMaps(self, b, scatter, gradient)

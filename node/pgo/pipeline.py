@@ -138,9 +138,10 @@ def solve(
     times = {"init": time.perf_counter() - start, "rs": 0.0, "ps": 0.0}
     iterations = {"rs": 0, "ps": 0}
     converged = True
+    cost = initial_cost if method == "chordal" else None
     if method in ("rs", "rs+ps"):
         mark = time.perf_counter()
-        rs = rotation_synchronisation(graph, R, anchor.free, delta_threshold, max_iterations, pattern)
+        rs = rotation_synchronisation(graph, R, anchor.free, delta_threshold, max_iterations, pattern, translations)
         R = rs.R
         t = positions(graph, R, anchor.t, anchor.free, translations)
         iterations["rs"], converged = rs.iterations, rs.converged
@@ -151,19 +152,19 @@ def solve(
             graph, t, R, anchor.free, information, delta_threshold, cost_threshold, max_iterations, lever,
             translations, pattern,
         )
-        t, R = ps.t, ps.R
+        t, R, cost = ps.t, ps.R, ps.cost
         iterations["ps"], converged = ps.iterations, converged and ps.converged
         times["ps"] = time.perf_counter() - mark
     times["total"] = time.perf_counter() - start
-    cost = objective(graph, t, R, information)
+    final = objective(graph, t, R, information) if cost is None else cost
     return Solution(
         method=method,
         init=init,
         information=information,
         t=t,
         R=R,
-        cost=cost,
-        sesync=cost if information == ISOTROPIC else sesync_cost(graph, t, R),
+        cost=final,
+        sesync=final if information == ISOTROPIC else sesync_cost(graph, t, R),
         initial_cost=initial_cost,
         iterations=iterations,
         converged=converged,

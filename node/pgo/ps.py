@@ -25,7 +25,7 @@ import numpy as np
 
 from swarmpose.geometry.rotation import retract, rotation_dim
 from swarmpose.pgo.chordal import positions
-from swarmpose.pgo.cost import FULL, ISOTROPIC, objective
+from swarmpose.pgo.cost import FULL, ISOTROPIC, CostParts, objective
 from swarmpose.pgo.isotropic import Evaluation, IsotropicSystem
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linalg import SparseCholesky
@@ -38,17 +38,21 @@ from swarmpose.problem.graph import PoseGraph
 COST_THRESHOLD = 1e-7
 # Halvings of a step that does not decrease the objective before giving up (2⁻³⁰ ≈ 1e-9).
 MAX_HALVINGS = 30
+# Floor of the denominator of the relative cost change (the smallest positive normal double).
+TINY = float(np.finfo(float).tiny)
 
 
 @dataclass(frozen=True)
 class PSResult:
-    """Poses after PS, the objective after each iteration (index 0: the start), and why it stopped."""
+    """Poses after PS, the objective after each iteration (index 0: the start), why it stopped, and
+    the objective's parts at the returned poses."""
 
     t: np.ndarray
     R: np.ndarray
     iterations: int
     converged: bool
     costs: tuple[float, ...]
+    cost: CostParts
 
 
 def pose_synchronisation(
@@ -87,7 +91,7 @@ def pose_synchronisation(
     while len(costs) - 1 < max_iterations and not converged:
         H, g = model.normal_equations(at)
         if factor is None:
-            factor = SparseCholesky.from_csr(system.indptr, system.indices, H, auto=True)
+            factor = SparseCholesky.from_elements(*system.elements, system.size, H, auto=True)
         else:
             factor.refactor_data(H)
         step[free] = -factor.solve(g).reshape(-1, block)
@@ -102,13 +106,14 @@ def pose_synchronisation(
         at = trial
         costs.append(trial.cost)
         max_delta = float(np.max(np.linalg.norm(step[:, d:], axis=1)))
-        change = (costs[-2] - costs[-1]) / max(costs[-1], np.finfo(float).tiny)
+        change = (costs[-2] - costs[-1]) / max(costs[-1], TINY)
         converged = max_delta <= delta_threshold or change <= cost_threshold
     t, R = at.t, at.R
     if information != FULL:
         t = positions(graph, R, t, free, positions_system)
-        costs[-1] = objective(graph, t, R, information).total
-    return PSResult(t, R, len(costs) - 1, converged, tuple(costs))
+    final = objective(graph, t, R, information)
+    costs[-1] = final.total
+    return PSResult(t, R, len(costs) - 1, converged, tuple(costs), final)
 
 
 class _Linearised:
@@ -122,6 +127,5 @@ class _Linearised:
         return Evaluation(t, R, objective(self._graph, t, R, self._information).total)
 
     def normal_equations(self, at: Evaluation) -> tuple[np.ndarray, np.ndarray]:
-        """H's CSR values and g (:meth:`IsotropicSystem.normal_equations`' form)."""
-        H, g = self._system.assemble(linearise(self._graph, at.t, at.R, self._information, self._lever))
-        return H.data, g
+        """H's block values and g (:meth:`IsotropicSystem.normal_equations`' form)."""
+        return self._system.assemble_blocks(linearise(self._graph, at.t, at.R, self._information, self._lever))

@@ -43,14 +43,20 @@ def rotation_synchronisation(
     delta_threshold: float = DELTA_THRESHOLD,
     max_iterations: int = MAX_ITERATIONS,
     pattern: PosePattern | None = None,
+    laplacian: LaplacianSystem | None = None,
 ) -> RSResult:
     """Algorithm 1 from ``R0``; poses with ``free == False`` (the anchor) do not move.
 
     Stops when ``max_i ‖δ_i‖ ≤ delta_threshold`` (converged) or after ``max_iterations`` steps.
-    ``pattern`` is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has it.
+    ``pattern`` is the graph's :class:`~swarmpose.pgo.pattern.PosePattern` for ``free``, when the caller has it;
+    ``laplacian`` a :class:`LaplacianSystem` of the graph and ``free`` (other weights: the τ-Laplacian of
+    (13)) whose symbolic analysis the κ-Laplacian then shares (:meth:`LaplacianSystem.reweighted`).
     """
     free = np.asarray(free, dtype=bool)
-    system = LaplacianSystem(graph.n, graph.i, graph.j, graph.kappa, free, pattern)
+    if laplacian is None:
+        system = LaplacianSystem(graph.n, graph.i, graph.j, graph.kappa, free, pattern)
+    else:
+        system = laplacian.reweighted(graph.kappa)
     R = np.array(R0, dtype=np.float64, copy=True)
     delta = np.zeros((graph.n, s_vector(R[:1]).shape[-1]))
     max_delta = np.inf
