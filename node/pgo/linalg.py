@@ -54,8 +54,8 @@ class SparseCholesky:
     (``indptr``/``indices``) and repeats the numeric factorisation only, reusing the ordering
     (CHOLMOD's AMD) and the supernodes; the values are copied into the existing CHOLMOD matrix
     through a permutation computed once, which avoids rebuilding it from triplets.
-    :meth:`from_csr` and :meth:`refactor_data` take the CSR arrays themselves (no scipy matrix),
-    :meth:`from_elements` the matrix's stored elements in any order (``data`` then in that order);
+    :meth:`from_elements` takes the matrix's stored elements in any order (no scipy matrix), and
+    :meth:`refactor_data` then values in that order;
     ``auto`` lets CHOLMOD choose a simplicial factorisation (module docstring).  :meth:`sharing`
     factorises other values of the same structure on the same analysis and storage.
     """
@@ -64,12 +64,6 @@ class SparseCholesky:
         A = sp.csr_matrix(A)
         self._analyse(np.repeat(np.arange(A.shape[0]), np.diff(A.indptr)), A.indices, A.shape[0], auto)
         self.refactor_data(A.data)
-
-    @classmethod
-    def from_csr(cls, indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, auto: bool = False) -> SparseCholesky:
-        """The factorisation of the symmetric matrix with CSR arrays ``indptr``, ``indices``, ``data``."""
-        n = len(indptr) - 1
-        return cls.from_elements(np.repeat(np.arange(n), np.diff(indptr)), indices, n, data, auto)
 
     @classmethod
     def from_elements(cls, rows: np.ndarray, cols: np.ndarray, n: int, data: np.ndarray,
