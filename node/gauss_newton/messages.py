@@ -5,7 +5,10 @@
     state:    {"v": 1, "id", "inc", "k", "stamp", "phase": str, "settled": bool,
                "ids": [pose ids], "t": [d·s floats], "R": [d²·s floats]}
               (the block method's separator poses; R holds the relaxed blocks in the
-              "rotation" phase of the chordal start)
+              "rotation" phase of the chordal start); a robust agent (``--robust``) adds
+              "robust": {"stage", "ready", "done", "value", "hops", "previous",
+                         "wi": [pose ids], "wj": [pose ids], "w": [floats], "wp": [floats]}
+              (:mod:`swarmpose.gauss_newton.robust.agent`); without it the message is as before
     meas:     {"v": 1, "id", "dimension", "estimator": "gauss-newton", "owned": [pose ids],
                "neighbours": [agent ids], "meas": [{"i", "j", "t", "R", "kappa", "tau"}, ...]}
               (the measurements whose first pose the agent owns, each counted once in the team)
@@ -47,6 +50,26 @@ MAX_BLOCK_ENTRY = 1e3
 
 
 @dataclass(frozen=True)
+class RobustFields:
+    """A robust agent's GNC state (:mod:`swarmpose.gauss_newton.robust.agent`): its outer step
+    ``stage``, whether it is ready to leave it, whether the team's run is ``done``, the flooded
+    value of the stage with the number of hops it covers and the final one of the previous stage,
+    and the weights of the measurements it decides on a separator (pose ids ``wi → wj``, in its
+    local order) for this stage (``w``) and the previous one (``wp``)."""
+
+    stage: int
+    ready: bool
+    done: bool
+    value: float
+    hops: int
+    previous: float
+    wi: np.ndarray
+    wj: np.ndarray
+    w: np.ndarray
+    wp: np.ndarray
+
+
+@dataclass(frozen=True)
 class PoseState:
     """Poses of one agent: ``ids (s,)``, ``t (s, d)``, ``R (s, d, d)``, its phase and settled flag,
     its version ``k``, and — once on the wire — its incarnation and clock."""
@@ -60,6 +83,7 @@ class PoseState:
     R: np.ndarray
     inc: int = 0
     stamp: float = 0.0
+    robust: RobustFields | None = None
 
     @property
     def nbytes(self) -> int:
@@ -85,13 +109,53 @@ class PoseMeasurementSet:
 
 
 def encode_pose_state(agent: int, inc: int, k: int, stamp: float, phase: str, settled: bool, ids: np.ndarray,
-                      t: np.ndarray, R: np.ndarray) -> bytes:
-    """Pack a multi-pose state (float64 lists; about 110 bytes a pose in 3-D)."""
-    return msgpack.packb({
+                      t: np.ndarray, R: np.ndarray, robust: RobustFields | None = None) -> bytes:
+    """Pack a multi-pose state (float64 lists; about 110 bytes a pose in 3-D), with the ``robust``
+    map only when given."""
+    msg = {
         "v": VERSION, "id": agent, "inc": inc, "k": k, "stamp": float(stamp), "phase": phase, "settled": bool(settled),
         "ids": [int(v) for v in ids], "t": np.asarray(t, dtype=np.float64).ravel().tolist(),
         "R": np.asarray(R, dtype=np.float64).ravel().tolist(),
-    })
+    }
+    if robust is not None:
+        msg["robust"] = {
+            "stage": int(robust.stage), "ready": bool(robust.ready), "done": bool(robust.done),
+            "value": float(robust.value), "hops": int(robust.hops), "previous": float(robust.previous),
+            "wi": [int(v) for v in robust.wi], "wj": [int(v) for v in robust.wj],
+            "w": np.asarray(robust.w, dtype=np.float64).tolist(),
+            "wp": np.asarray(robust.wp, dtype=np.float64).tolist(),
+        }
+    return msgpack.packb(msg)
+
+
+ROBUST_KEYS = {"stage", "ready", "done", "value", "hops", "previous", "wi", "wj", "w", "wp"}
+
+
+def decode_robust(value: object) -> RobustFields | Rejected:
+    """Validate a state's ``robust`` map: integer stage and hops ≥ 0, bool flags, finite values,
+    pose-id lists of one length and weights of that length in [0, 1]."""
+    if not isinstance(value, dict) or not ROBUST_KEYS <= value.keys():
+        return Rejected("schema")
+    if not (is_int(value["stage"]) and value["stage"] >= 0 and is_int(value["hops"]) and value["hops"] >= 0
+            and isinstance(value["ready"], bool) and isinstance(value["done"], bool)):
+        return Rejected("type")
+    scalars = floats([value["value"], value["previous"]], 2)
+    if isinstance(scalars, Rejected):
+        return scalars
+    wi, wj = ids(value["wi"]), ids(value["wj"])
+    if isinstance(wi, Rejected) or isinstance(wj, Rejected):
+        return Rejected("type")
+    if wi.size != wj.size:
+        return Rejected("shape")
+    w, wp = floats(value["w"], wi.size), floats(value["wp"], wi.size)
+    if isinstance(w, Rejected):
+        return w
+    if isinstance(wp, Rejected):
+        return wp
+    if np.any((w < 0.0) | (w > 1.0)) or np.any((wp < 0.0) | (wp > 1.0)):
+        return Rejected("shape")
+    return RobustFields(stage=value["stage"], ready=value["ready"], done=value["done"], value=float(scalars[0]),
+                        hops=value["hops"], previous=float(scalars[1]), wi=wi, wj=wj, w=w, wp=wp)
 
 
 def decode_pose_state(payload: bytes, key_id: int, dimension: int = 3) -> PoseState | Rejected:
@@ -119,8 +183,12 @@ def decode_pose_state(payload: bytes, key_id: int, dimension: int = 3) -> PoseSt
         return R
     if s and np.abs(R).max() > MAX_BLOCK_ENTRY:
         return Rejected("shape")
+    robust = None if "robust" not in msg else decode_robust(msg["robust"])
+    if isinstance(robust, Rejected):
+        return robust
     return PoseState(id=msg["id"], inc=msg["inc"], k=msg["k"], stamp=float(msg["stamp"]), phase=msg["phase"],
-                     settled=msg["settled"], ids=poses, t=t.reshape(s, dimension), R=R.reshape(s, dimension, dimension))
+                     settled=msg["settled"], ids=poses, t=t.reshape(s, dimension), R=R.reshape(s, dimension, dimension),
+                     robust=robust)
 
 
 def encode_pose_measurements(agent: int, dimension: int, owned: np.ndarray, neighbours: list[int], i: np.ndarray,

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 
 from swarmpose.consensus.options import CONSISTENCY_OPTIONS, MODES, TRANSLATION_LAWS
 from swarmpose.consensus.problem import build_problem
+from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.options import INITS, METHODS
+from swarmpose.pgo.robust import GNC_TLS, RobustOptions
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.arguments import positive, positive_int
@@ -54,6 +56,13 @@ class SimulateOptions:
     gn_method: str = flag("block", "--gn-method", "block updates (--gn-schedule applies) or two-level: lock-step "
                           "PS with two-level CG (--drop applies)", choices=METHODS, group=GN)
     gap: float = flag(1e-6, "--gap", "converged when the relative cost gap is below GAP", group=GN, parse=positive)
+    robust: str | None = flag(None, "--robust", "block method: distributed GNC with the truncated-least-squares "
+                              "loss (docs/distributed.md); the report gains 'rejected' and 'weights'",
+                              choices=(GNC_TLS,), group=GN)
+    threshold: float | None = flag(None, "--threshold", "--robust: the largest inlier residual c̄² (default: the "
+                                   "χ² quantile, docs/robust.md)", metavar="C2", group=GN, parse=positive)
+    trust_odometry: bool = flag(False, "--trust-odometry", "--robust: odometry (consecutive pose ids) is never "
+                                "rejected", switch=True, group=GN)
     asynchronous: AsyncOptions = field(default_factory=AsyncOptions)
 
 
@@ -65,6 +74,7 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
     ``steps`` (consistent, just slow).  ``progress(text)`` is told how the run goes, now and then."""
     if options.estimator == "gauss-newton":
         return _simulate_gauss_newton(scenario, options, progress)
+    _robust_options(options)
     problem = build_problem(scenario, options.mode, options.consistency, options.translation_law)
     if options.schedule == "sync":
         run = run_sync(problem, options.step_size, options.steps, options.tol, progress=progress)
@@ -81,12 +91,25 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
     return TeamResult(code, report, scenario.measurements)
 
 
+def _robust_options(options: SimulateOptions) -> RobustOptions | None:
+    """The robust run asked for, or None; its flags alone, or with the two-level method, are refused."""
+    if options.robust is None:
+        if options.threshold is not None or options.trust_odometry:
+            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls")
+        return None
+    if options.estimator != "gauss-newton" or options.gn_method != "block":
+        raise SwarmposeError("--robust runs with --estimator gauss-newton and the block method")
+    return RobustOptions(loss=options.robust, threshold=options.threshold, trust_odometry=options.trust_odometry)
+
+
 def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progress: ProgressFn | None) -> TeamResult:
     a = options.asynchronous
+    robust = _robust_options(options)
     if options.gn_method == "two-level":
         report = two_level_report(scenario, init=options.gn_init, gap=options.gap, drop=a.drop, seed=a.seed,
                                   progress=progress)
     else:
         report = gauss_newton_report(scenario, schedule=options.gn_schedule, init=options.gn_init,
-                                     max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress)
+                                     max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress,
+                                     robust=robust)
     return TeamResult(EXIT_CONVERGED if report["converged"] else EXIT_TIMEOUT, report, measurement_graph(scenario))

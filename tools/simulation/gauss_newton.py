@@ -27,13 +27,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
+from swarmpose.gauss_newton.block.agent import AgentStep, BlockAgent, BlockOptions
 from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES
+from swarmpose.gauss_newton.robust.agent import RobustBlockAgent, TeamRobust
 from swarmpose.geometry import rotation
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.problem.graph import PoseGraph
@@ -49,6 +51,29 @@ MAX_ROUNDS = 2000
 # A round "raises the cost" only beyond this relative amount: the summation of f over m
 # measurements is itself only that accurate.
 ROUNDING = 1e-12
+
+
+class TeamAgent(Protocol):
+    """What the simulator drives: a :class:`BlockAgent` or a
+    :class:`~swarmpose.gauss_newton.robust.agent.RobustBlockAgent`."""
+
+    local: LocalGraph
+
+    @property
+    def agent(self) -> int: ...
+
+    @property
+    def phase(self) -> str: ...
+
+    def receive(self, msg: PoseState) -> bool: ...
+
+    def message(self, for_agent: int | None = None) -> PoseState: ...
+
+    def may_step(self) -> bool: ...
+
+    def step(self, scale: float = 1.0) -> AgentStep: ...
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 @dataclass(frozen=True)
@@ -77,7 +102,7 @@ class GNRun:
     """Outcome: final team state, rounds run, whether the stopping rule was met, the cost after each
     round (index 0: the start), bytes sent by each agent (sorted ids), the first round at which
     every agent had reached each phase, rounds of the Gauss–Newton phase in which the cost rose,
-    and wall time."""
+    wall time, and (robust runs) the agents, whose weights the report reads."""
 
     schedule: str
     t: np.ndarray
@@ -92,6 +117,7 @@ class GNRun:
     updates: int
     seconds: float
     gaps: list[float] = field(default_factory=list)
+    robust_agents: list[RobustBlockAgent] | None = None
 
     @property
     def cost(self) -> float:
@@ -101,7 +127,7 @@ class GNRun:
 class _Observer:
     """Team state, cost per round and the stopping rule (gap to a target, or every agent settled)."""
 
-    def __init__(self, team: Team, agents: list[BlockAgent], target: float | None, gap: float,
+    def __init__(self, team: Team, agents: list[TeamAgent], target: float | None, gap: float,
                  progress: ProgressFn | None = None) -> None:
         self.team, self.agents, self.target, self.gap = team, agents, target, gap
         self.progress = progress
@@ -133,7 +159,7 @@ class _Observer:
         return in_gn and settled
 
 
-def _outbox(agent: BlockAgent, sent: np.ndarray, row: int) -> list[tuple[int, PoseState]]:
+def _outbox(agent: TeamAgent, sent: np.ndarray, row: int) -> list[tuple[int, PoseState]]:
     """The agent's message for each neighbour agent, counted in ``sent[row]``."""
     out = [(b, agent.message(b)) for b in agent.local.neighbours]
     sent[row] += sum(msg.nbytes for _, msg in out)
@@ -142,18 +168,21 @@ def _outbox(agent: BlockAgent, sent: np.ndarray, row: int) -> list[tuple[int, Po
 
 def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions = BlockOptions(),
              max_rounds: int = MAX_ROUNDS, target: float | None = None, gap: float = GAP_TOLERANCE,
-             async_options: AsyncOptions = AsyncOptions(), progress: ProgressFn | None = None) -> GNRun:
+             async_options: AsyncOptions = AsyncOptions(), progress: ProgressFn | None = None,
+             robust: TeamRobust | None = None) -> GNRun:
     """Run the team until the relative gap to ``target`` (the centralized optimum) is ≤ ``gap``, or —
     without a target — until every agent is in Gauss–Newton and settled in the same round, or for
     ``max_rounds`` rounds.  ``options`` are every agent's
-    (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order)."""
+    (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order); with ``robust`` the agents
+    are :class:`~swarmpose.gauss_newton.robust.agent.RobustBlockAgent` (settled: the team's GNC is done)."""
     if schedule not in SCHEDULES:
         raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
     if max_rounds < 1:
         raise SwarmposeError(f"max rounds must be ≥ 1, got {max_rounds}")
     async_options.check()
     start = time.perf_counter()
-    agents = [BlockAgent(local, options) for local in team.locals]
+    agents: list[TeamAgent] = ([BlockAgent(local, options) for local in team.locals] if robust is None
+                               else [RobustBlockAgent(local, options, robust) for local in team.locals])
     index = {a.agent: r for r, a in enumerate(agents)}
     sent = np.zeros(len(agents), dtype=np.int64)
 
@@ -183,10 +212,11 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions =
             converged = obs.observe(k, settled)
     return GNRun(schedule=schedule, t=obs.t.copy(), R=obs.R.copy(), rounds=k, converged=converged, costs=obs.costs,
                  bytes_sent=sent, messages=messages, phase_from=obs.phase_from, increases=obs.increases,
-                 updates=updates, seconds=time.perf_counter() - start, gaps=obs.gaps)
+                 updates=updates, seconds=time.perf_counter() - start, gaps=obs.gaps,
+                 robust_agents=[a for a in agents if isinstance(a, RobustBlockAgent)] if robust else None)
 
 
-def _run_async(agents: list[BlockAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
+def _run_async(agents: list[TeamAgent], index: dict[int, int], obs: _Observer, sent: np.ndarray,
                max_rounds: int, options: AsyncOptions, converged: bool) -> tuple[int, int, bool, int]:
     """The ``async`` schedule (:mod:`.events`); returns (rounds, updates, converged, messages sent)."""
     schedule = AsyncSchedule(options, len(agents))

@@ -22,8 +22,11 @@ import numpy as np
 
 from swarmpose.consensus.problem import Problem
 from swarmpose.gauss_newton.block.agent import RELAXATION, SOR_RELAXATION, BlockOptions
+from swarmpose.gauss_newton.robust.agent import TeamRobust
 from swarmpose.geometry import rotation
+from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.pipeline import solve
+from swarmpose.pgo.robust import RobustOptions, RobustSolution, solve_robust, weighted_graph
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import owners
 from swarmpose.problem.scenario import Scenario
@@ -37,7 +40,8 @@ from swarmpose.tools.simulation.consensus import (
     error_to_truth,
 )
 from swarmpose.tools.simulation.events import AsyncOptions
-from swarmpose.tools.simulation.gauss_newton import GAP_TOLERANCE, MAX_ROUNDS, build_team, simulate
+from swarmpose.tools.simulation.gauss_newton import GAP_TOLERANCE, MAX_ROUNDS, GNRun, build_team, simulate
+from swarmpose.tools.simulation.robust import robust_keys
 from swarmpose.tools.simulation.two_level import simulate_two_level
 
 # ω per schedule (swarmpose.gauss_newton.block.agent): block SOR where every update sees current values, 1 where
@@ -76,7 +80,7 @@ def _history(costs: list[float]) -> dict[str, list]:
 def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init: str = "chordal",
                         max_rounds: int = MAX_ROUNDS, gap: float = GAP_TOLERANCE, relaxation: float | None = None,
                         async_options: AsyncOptions = AsyncOptions(),
-                        progress: ProgressFn | None = None) -> dict[str, Any]:
+                        progress: ProgressFn | None = None, robust: RobustOptions | None = None) -> dict[str, Any]:
     """Simulate the ``gauss-newton`` team of ``scenario``
     (:func:`swarmpose.tools.simulation.gauss_newton.simulate`) until its relative gap to the
     centralized RS+PS cost is ≤ ``gap`` or for ``max_rounds`` rounds.
@@ -87,15 +91,23 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
     cost_centralized, relative_gap, history {rounds, cost}, bytes_per_agent {mean, max},
     messages, cost_increases, seconds, seconds_centralized, estimates [{id, t, x}],
     error_to_truth, error_to_truth_centralized`` (the last two None without truth).
+
+    With ``robust`` (GNC-TLS, :mod:`swarmpose.gauss_newton.robust.agent`) the team runs until its
+    GNC is done (``converged``) and the reference is :func:`swarmpose.pgo.robust.solve_robust`:
+    ``cost`` and ``cost_centralized`` are of each one's weighted objective, and the report gains
+    the keys of :func:`swarmpose.tools.simulation.robust.robust_keys` (``rejected``, ``weights``, ...).
     """
     omega = SCHEDULE_RELAXATION.get(schedule, RELAXATION) if relaxation is None else relaxation
     team = build_team(scenario)
     mark = time.perf_counter()
-    central = solve(team.graph, "rs+ps")
+    fit = None if robust is None else solve_robust(team.graph, robust)
+    central = solve(team.graph, "rs+ps") if fit is None else fit.solution
     central_s = time.perf_counter() - mark
     f_star = central.sesync.total
-    run = simulate(team, schedule, BlockOptions(init=init, relaxation=omega), max_rounds, f_star, gap, async_options,
-                   progress)
+    team_robust = None if robust is None else TeamRobust(robust, len(team.locals))
+    run = simulate(team, schedule, BlockOptions(init=init, relaxation=omega), max_rounds,
+                   None if robust else f_star, gap, async_options, progress, team_robust)
+    cost, extra = _robust_result(team.graph, run, fit)
     x = rotation.log(run.R)
     return {
         "estimator": "gauss-newton",
@@ -107,9 +119,9 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
         "rounds": run.rounds,
         "phase_from": run.phase_from,
         "updates": run.updates,
-        "cost": run.cost,
+        "cost": cost,
         "cost_centralized": f_star,
-        "relative_gap": (run.cost - f_star) / f_star if f_star > 0 else math.nan,
+        "relative_gap": (cost - f_star) / f_star if f_star > 0 else math.nan,
         "history": _history(run.costs),
         "bytes_per_agent": {"mean": float(run.bytes_sent.mean()), "max": int(run.bytes_sent.max())},
         "messages": run.messages,
@@ -120,7 +132,17 @@ def gauss_newton_report(scenario: Scenario, schedule: str = "gauss-seidel", init
         "poses": _poses(scenario, run.t, run.R),
         "error_to_truth": _errors(scenario, run.t, run.R),
         "error_to_truth_centralized": _errors(scenario, central.t, central.R),
+        **extra,
     }
+
+
+def _robust_result(graph: PoseGraph, run: GNRun, fit: RobustSolution | None) -> tuple[float, dict[str, Any]]:
+    """The team's cost (of its weighted objective in a robust run) and the robust report keys."""
+    if fit is None or run.robust_agents is None:
+        return run.cost, {}
+    extra = robust_keys(graph, run.robust_agents, fit)
+    weights = np.nan_to_num(np.array(extra["weights"]))
+    return float(sesync_cost(weighted_graph(graph, weights), run.t, run.R).total), extra
 
 
 def two_level_report(scenario: Scenario, init: str = "chordal", gap: float = GAP_TOLERANCE, drop: float = 0.0,

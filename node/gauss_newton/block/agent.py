@@ -46,7 +46,7 @@ in ``rotation``, ``R`` afterwards — 12 float64 per pose in 3-D.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -57,6 +57,7 @@ from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.gauss_newton.options import INITS
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON, PHASES, ROTATION, TRANSLATION
 from swarmpose.geometry.rotation import project
+from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import LocalGraph
 
 # Settling thresholds of the chordal rotation and position sweeps (module docstring).
@@ -286,6 +287,14 @@ class BlockAgent:
         self._init = None
         self._gn = BlockGaussNewton(self.local, t, R, self.options.settled_decrease)
         self.phase, self.version, self.settled, self._phase_steps = GAUSS_NEWTON, own.k, False, 0
+
+    def reweight(self, graph: PoseGraph) -> None:
+        """Continue the Gauss–Newton phase from the current poses on ``graph``: the local graph's
+        measurements with other weights κ, τ (the robust outer loop's, :mod:`swarmpose.gauss_newton.robust`)."""
+        if self._gn is None:
+            raise SwarmposeError(f"agent {self.agent} is not in the Gauss–Newton phase yet")
+        self._gn = BlockGaussNewton(replace(self.local, graph=graph), self._gn.t, self._gn.R,
+                                    self.options.settled_decrease)
 
     def _advance(self) -> None:
         assert self._init is not None
