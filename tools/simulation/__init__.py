@@ -17,12 +17,13 @@ from swarmpose.consensus.options import (
     NOISE_T_HELP,
     ROBUST_HELP,
     ROBUST_RULES,
-    THRESHOLD_HELP,
     TRANSLATION_LAWS,
 )
 from swarmpose.consensus.problem import build_problem
 from swarmpose.consensus.robust import robust_test
+from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.options import INITS, METHODS
+from swarmpose.pgo.robust import GNC_TLS, RobustOptions
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.arguments import positive, positive_int
@@ -64,10 +65,16 @@ class SimulateOptions:
     gn_method: str = flag("block", "--gn-method", "block updates (--gn-schedule applies) or two-level: lock-step "
                           "PS with two-level CG (--drop applies)", choices=METHODS, group=GN)
     gap: float = flag(1e-6, "--gap", "converged when the relative cost gap is below GAP", group=GN, parse=positive)
-    robust: str = flag("none", "--robust", ROBUST_HELP, choices=ROBUST_RULES)
-    threshold: float | None = flag(None, "--threshold", THRESHOLD_HELP, metavar="C2", parse=positive)
+    robust: str = flag("none", "--robust", f"consensus: {ROBUST_HELP}; gauss-newton (block method): gnc-tls, "
+                       "distributed GNC with the truncated-least-squares loss (docs/distributed.md); the report "
+                       "gains 'rejected'", choices=(*ROBUST_RULES, GNC_TLS))
+    threshold: float | None = flag(None, "--threshold", "with --robust: the largest χ² value of a kept measurement "
+                                   "(default: a χ² quantile of its noise model: docs/robust-consensus.md, "
+                                   "docs/robust.md)", metavar="C2", parse=positive)
     noise_t: float | None = flag(None, "--noise-t", NOISE_T_HELP, metavar="SIGMA", parse=positive)
     noise_r: float | None = flag(None, "--noise-r", NOISE_R_HELP, metavar="DEG", parse=positive)
+    trust_odometry: bool = flag(False, "--trust-odometry", "--robust gnc-tls: odometry (consecutive pose ids) is "
+                                "never rejected", switch=True, group=GN)
     asynchronous: AsyncOptions = field(default_factory=AsyncOptions)
 
 
@@ -79,6 +86,8 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
     ``steps`` (consistent, just slow).  ``progress(text)`` is told how the run goes, now and then."""
     if options.estimator == "gauss-newton":
         return _simulate_gauss_newton(scenario, options, progress)
+    if options.trust_odometry:
+        raise SwarmposeError("--trust-odometry goes with --estimator gauss-newton --robust gnc-tls")
     robust = robust_test(options.robust, scenario.noise, scenario.dimension, options.threshold, options.noise_t,
                          options.noise_r)
     problem = build_problem(scenario, options.mode, options.consistency, options.translation_law, robust)
@@ -99,12 +108,29 @@ def simulate(scenario: Scenario, options: SimulateOptions = SimulateOptions(), s
     return TeamResult(code, report, scenario.measurements)
 
 
+def _robust_options(options: SimulateOptions) -> RobustOptions | None:
+    """The robust run asked for, or None; its flags alone, or with the two-level method, are refused."""
+    if options.noise_t is not None or options.noise_r is not None:
+        raise SwarmposeError("--noise-t and --noise-r go with the consensus estimator's --robust pairwise")
+    if options.robust == "none":
+        if options.threshold is not None or options.trust_odometry:
+            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls")
+        return None
+    if options.robust != GNC_TLS:
+        raise SwarmposeError(f"--robust {options.robust} is the consensus estimator's; gauss-newton takes gnc-tls")
+    if options.gn_method != "block":
+        raise SwarmposeError("--robust gnc-tls runs with the block method (--gn-method block)")
+    return RobustOptions(loss=options.robust, threshold=options.threshold, trust_odometry=options.trust_odometry)
+
+
 def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progress: ProgressFn | None) -> TeamResult:
     a = options.asynchronous
+    robust = _robust_options(options)
     if options.gn_method == "two-level":
         report = two_level_report(scenario, init=options.gn_init, gap=options.gap, drop=a.drop, seed=a.seed,
                                   progress=progress)
     else:
         report = gauss_newton_report(scenario, schedule=options.gn_schedule, init=options.gn_init,
-                                     max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress)
+                                     max_rounds=options.steps, gap=options.gap, async_options=a, progress=progress,
+                                     robust=robust)
     return TeamResult(EXIT_CONVERGED if report["converged"] else EXIT_TIMEOUT, report, measurement_graph(scenario))
