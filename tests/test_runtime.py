@@ -93,10 +93,18 @@ def test_observer_reports_a_killed_agent_within_one_second(ring, tmp_path):
     assert wait_until_gone(ns, 5.0) == []
 
 
+# Started from a shell script's background job (a CI runner, `cmd &`, nohup), the test process
+# ignores SIGINT, and so would spawn: a program keeps an inherited SIG_IGN, as a backgrounded one must
+# to stay out of the terminal's Ctrl-C. A user's Ctrl-C reaches a spawn started in the foreground:
+# so start it with SIGINT at its default, by an exec wrapper (no preexec_fn in a threaded process).
+_SIGINT_DEFAULT = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                   "os.execv(sys.argv[1], sys.argv[1:])")
+
+
 def _start_spawn(scenario: Path, ns: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "swarmpose.tools.cli", "spawn", str(scenario), "--namespace", ns,
-                             "--timeout", "120", "--tol", "1e-300"], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return subprocess.Popen([sys.executable, "-c", _SIGINT_DEFAULT, sys.executable, "-m", "swarmpose.tools.cli",
+                             "spawn", str(scenario), "--namespace", ns, "--timeout", "120", "--tol", "1e-300"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _agents_running(ns: str) -> int:

@@ -51,8 +51,12 @@ def test_a_short_soak_recovers_or_reports_every_fault_samples_every_process_and_
             assert e["reconverged_s"] is None and episodes.index(e) in faults["not_recovered"]
             assert e["distance_last"] is not None
     assert faults["all_recovered"] == (faults["recovered"] == 6)
-    # every fault was seen by the observer (an agent left, or the distance rose), none was a no-op
-    assert faults["not_seen"] == []
+    # every fault that can be seen was (an agent left, or the distance rose): a kill, a router restart, a
+    # freeze longer than the lease. A shorter freeze (this schedule's (0, 3) for 0.93 s, lease 1 s) is
+    # invisible when it is thawed in time: nobody misses a state, the converged team's distance stays.
+    lease_s = doc["lease_ms_used"] / 1000.0
+    visible = {k for k, e in enumerate(episodes) if e["kind"] != "stop" or e["undo_at"] - e["at"] > lease_s}
+    assert visible and not visible & set(faults["not_seen"]), (faults["not_seen"], lease_s)
     kills = [e for e in episodes if e["kind"] == "kill"]
     routers = [e for e in episodes if e["kind"] == "router"]
 
