@@ -19,6 +19,8 @@ from swarmpose.pgo.robust import (
     GNC_GM,
     GNC_TLS,
     RobustOptions,
+    chi2_quantile,
+    chi2_tails,
     default_threshold,
     gm_weights,
     inlier_graph,
@@ -79,6 +81,18 @@ def test_default_thresholds_are_the_chi_square_quantiles() -> None:
     # χ²(0.99) quantiles of 3 and 6 degrees of freedom, from the tables
     assert default_threshold(2) == pytest.approx(11.3449, abs=1e-4)
     assert default_threshold(3) == pytest.approx(16.8119, abs=1e-4)
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=st.floats(1e-9, 1.0 - 1e-9), k=st.integers(1, 12))
+def test_chi_square_quantile_and_tails_match_scipy(p: float, k: int) -> None:
+    """The closed-form χ² tails and their bisected inverse against scipy.stats."""
+    from scipy.stats import chi2
+
+    x = chi2_quantile(p, k)
+    assert x == pytest.approx(chi2.ppf(p, k), rel=1e-10)
+    lower, upper = chi2_tails(x, k)
+    assert lower == pytest.approx(chi2.cdf(x, k), rel=1e-12) and upper == pytest.approx(chi2.sf(x, k), rel=1e-12)
 
 
 def test_cli_reports_rejected_and_weights_and_writes_the_inlier_graph(run_cli: RunCli, tmp_path: Path) -> None:

@@ -30,6 +30,7 @@ every measurement is rejected stays determined (it contributes ≤ 1e-10 of its 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -41,6 +42,7 @@ from swarmpose.pgo.chordal import positions
 from swarmpose.pgo.cost import FULL, ISOTROPIC, full_residuals, measurement_frames, translation_residuals
 from swarmpose.pgo.laplacian import LaplacianSystem
 from swarmpose.pgo.linearise import LEVER_ESTIMATE
+from swarmpose.pgo.pattern import PosePattern
 from swarmpose.pgo.pipeline import Anchor, Solution, anchor_of, solve
 from swarmpose.pgo.ps import COST_THRESHOLD, pose_synchronisation
 from swarmpose.pgo.rs import DELTA_THRESHOLD, MAX_ITERATIONS, rotation_synchronisation
@@ -94,9 +96,49 @@ class RobustSolution:
 
 def default_threshold(dimension: int, confidence: float = CONFIDENCE) -> float:
     """``c̄² = χ²⁻¹(confidence; d + r)``: 11.34 (2-D) or 16.81 (3-D) at 0.99."""
-    from scipy.stats import chi2
+    return chi2_quantile(confidence, dimension + rotation_dim(dimension))
 
-    return float(chi2.ppf(confidence, dimension + rotation_dim(dimension)))
+
+def chi2_tails(x: float, k: int) -> tuple[float, float]:
+    """``(P, Q)``: the χ² distribution function of ``k`` degrees of freedom at ``x`` and its
+    complement, the regularised incomplete gammas ``P(a, y)``, ``Q(a, y)`` at ``a = k/2``,
+    ``y = x/2``, each from a sum of positive terms (no cancellation, so either tail is accurate):
+    below ``y = a + 1`` the series ``P = y^a e^{−y} Σ_n y^n / Γ(a + n + 1)``, above it the finite
+    sum ``Q = Q(s₀, y) + Σ_{s₀ ≤ s < a} y^s e^{−y} / Γ(s + 1)`` from ``Q(½, y) = erfc √y`` or
+    ``Q(1, y) = e^{−y}`` (k integer).  Closed forms rather than scipy.stats, whose import costs
+    more than a small robust solve."""
+    a, y = 0.5 * k, 0.5 * x
+    if y <= 0.0:
+        return 0.0, 1.0
+    if y < a + 1.0:
+        term = math.exp(a * math.log(y) - y - math.lgamma(a + 1.0))
+        total, n = term, 1.0
+        while term > 1e-17 * total:
+            term *= y / (a + n)
+            total += term
+            n += 1.0
+        return total, 1.0 - total
+    s, q = (0.5, math.erfc(math.sqrt(y))) if k % 2 else (1.0, math.exp(-y))
+    while s < a:
+        q += math.exp(s * math.log(y) - y - math.lgamma(s + 1.0))
+        s += 1.0
+    return 1.0 - q, q
+
+
+def chi2_quantile(p: float, k: int) -> float:
+    """``x`` with ``P(χ²_k ≤ x) = p``, by bisection on the more accurate tail of :func:`chi2_tails`."""
+
+    def below(x: float) -> bool:
+        lower, upper = chi2_tails(x, k)
+        return lower < p if p <= 0.5 else upper > 1.0 - p
+
+    lo, hi = 0.0, float(k)
+    while below(hi):
+        lo, hi = hi, 2.0 * hi
+    while hi - lo > 1e-14 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if below(mid) else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 def residuals(graph: PoseGraph, t: np.ndarray, R: np.ndarray, information: str = ISOTROPIC) -> np.ndarray:
@@ -132,9 +174,11 @@ def initial_mu(loss: str, r2_max: float, c2: float) -> float:
 
 @dataclass(frozen=True)
 class _Settings:
-    """What every weighted solve shares: the gauge, the objective and RS/PS's stopping rules."""
+    """What every weighted solve shares: the gauge, the sparsity pattern of its systems (weights do
+    not change it), the objective and RS/PS's stopping rules."""
 
     anchor: Anchor
+    pattern: PosePattern
     information: str
     delta_threshold: float
     cost_threshold: float
@@ -156,11 +200,11 @@ def _weighted_solve(graph: PoseGraph, w: np.ndarray, t: np.ndarray, R: np.ndarra
     cap = iterations or INNER_ITERATIONS
     g = weighted_graph(graph, w)
     free = s.anchor.free
-    translations = LaplacianSystem(g.n, g.i, g.j, g.tau, free)
-    rs = rotation_synchronisation(g, R, free, s.delta_threshold, cap)
+    translations = LaplacianSystem(g.n, g.i, g.j, g.tau, free, s.pattern)
+    rs = rotation_synchronisation(g, R, free, s.delta_threshold, cap, s.pattern)
     t = positions(g, rs.R, s.anchor.t, free, translations)
     ps = pose_synchronisation(g, t, rs.R, free, s.information, s.delta_threshold, s.cost_threshold,
-                              cap, s.lever, translations)
+                              cap, s.lever, translations, s.pattern)
     return ps.t, ps.R, rs.converged and ps.converged
 
 
@@ -268,7 +312,9 @@ def solve_robust(
     w = np.ones(graph.m)
     if not np.any(r2[~trusted] > c2):
         return RobustSolution(plain, w, np.zeros(0, dtype=np.int64), c2, robust.loss, 0, 0.0, True)
-    settings = _Settings(anchor_of(graph), information, delta_threshold, cost_threshold, max_iterations, lever)
+    anchor = anchor_of(graph)
+    settings = _Settings(anchor, PosePattern(graph.n, graph.i, graph.j, anchor.free), information, delta_threshold,
+                         cost_threshold, max_iterations, lever)
     mu = initial_mu(robust.loss, float(np.max(r2[~trusted])), c2)
     t, R, updates, finished = plain.t, plain.R, 0, False
     while updates < MAX_OUTER and not finished:

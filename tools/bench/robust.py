@@ -121,10 +121,11 @@ def score(rejected: np.ndarray, truth: np.ndarray, inliers: PoseGraph, optimum: 
     }
 
 
-def _timed(fn: Callable[[], Any]) -> tuple[Any, float]:
-    start = time.perf_counter()
+def _timed(fn: Callable[[], Any]) -> tuple[Any, float, float]:
+    """``fn()``, its wall seconds and this process's CPU seconds (every thread: GTSAM's and BLAS's too)."""
+    start, cpu = time.perf_counter(), time.process_time()
     out = fn()
-    return out, time.perf_counter() - start
+    return out, time.perf_counter() - start, time.process_time() - cpu
 
 
 def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool) -> dict[str, Any]:
@@ -137,14 +138,15 @@ def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool) ->
     optimum = (clean.t, clean.cost.total)
     row: dict[str, Any] = {"fraction": fraction, "outliers": int(truth.size), "m": g.m,
                            "inlier_optimum": clean.cost.total, "load": os.getloadavg()[0]}
-    fit, seconds = _timed(lambda: solve_robust(g, RobustOptions(trust_odometry=True)))
+    fit, seconds, cpu = _timed(lambda: solve_robust(g, RobustOptions(trust_odometry=True)))
     row["gnc-tls"] = {**score(fit.rejected, truth, inliers, optimum, fit.solution.t, fit.solution.R, seconds),
-                      "updates": fit.updates}
-    plain, seconds = _timed(lambda: solve(g))
-    row["rs+ps"] = score(np.zeros(0, dtype=np.int64), truth, inliers, optimum, plain.t, plain.R, seconds)
+                      "cpu_s": cpu, "updates": fit.updates}
+    plain, seconds, cpu = _timed(lambda: solve(g))
+    row["rs+ps"] = {**score(np.zeros(0, dtype=np.int64), truth, inliers, optimum, plain.t, plain.R, seconds),
+                    "cpu_s": cpu}
     if use_gtsam:
-        (t, R, w), seconds = _timed(lambda: gtsam_gnc(g, default_threshold(g.dimension)))
-        row["gtsam"] = score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds)
+        (t, R, w), seconds, cpu = _timed(lambda: gtsam_gnc(g, default_threshold(g.dimension)))
+        row["gtsam"] = {**score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds), "cpu_s": cpu}
     return row
 
 
@@ -167,8 +169,8 @@ def bench_robust(options: RobustBench, progress: Callable[[dict[str, Any]], None
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The markdown table of docs/robust.md."""
-    columns = ("file", "outliers", "method", "rejected", "precision", "recall", "inlier f excess", "RMS m", "s",
-               "load")
+    columns = ("file", "outliers", "method", "rejected", "precision", "recall", "inlier f excess", "RMS m", "CPU s",
+               "wall s", "load")
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
         for method in ("gnc-tls", "gtsam", "rs+ps"):
@@ -177,6 +179,7 @@ def table(rows: list[dict[str, Any]]) -> str:
                 continue
             cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", method, str(x["rejected"]),
                      f"{x['precision']:.3f}", f"{x['recall']:.3f}", f"{x['inlier_cost_excess']:.2e}",
-                     f"{x['rms_m']:.3g}", f"{x['time_s']:.2f}", f"{r['load']:.0f}"]
+                     f"{x['rms_m']:.3g}", f"{x.get('cpu_s', float('nan')):.2f}", f"{x['time_s']:.2f}",
+                     f"{r['load']:.1f}"]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
