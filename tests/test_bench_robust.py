@@ -45,3 +45,4 @@ def test_a_case_scores_gnc_and_plain_rs_ps() -> None:
     assert row["rs+ps"]["rejected"] == 0 and row["rs+ps"]["recall"] == 0.0
     assert row["rs+ps"]["inlier_cost_excess"] > 1.0  # the outliers bend the plain solution
     assert row["gtsam"]["recall"] == 1.0
+    assert all(row[m]["cpu_s"] > 0.0 for m in ("gnc-tls", "rs+ps", "gtsam"))

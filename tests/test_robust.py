@@ -158,3 +158,28 @@ def test_gm_weights_minimise_the_black_rangarajan_dual(c2: float, r2: float) -> 
     grid = np.linspace(0.0, 1.0, 20001)
     best = grid[np.argmin(grid * r2 + mu * c2 * (np.sqrt(grid) - 1.0) ** 2)]
     assert gm_weights(np.array([r2]), c2, mu)[0] == pytest.approx(best, abs=1e-3)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_readmission_returns_wrongly_rejected_inliers(d: int) -> None:
+    """The final TLS stage (binary descent, then re-admission) started from a set that also rejects
+    six inliers ends with exactly the wrong measurements rejected, at the plain solve without them."""
+    from swarmpose.pgo.cost import ISOTROPIC
+    from swarmpose.pgo.linearise import LEVER_ESTIMATE
+    from swarmpose.pgo.pattern import PosePattern
+    from swarmpose.pgo.pipeline import anchor_of
+    from swarmpose.pgo.robust import _Settings, _tls_descent, trusted_measurements
+
+    graph = graph_with_outliers(d)
+    w = np.ones(graph.m)
+    w[WRONG] = 0.0
+    w[[30, 44, 52, 71, 88, 101]] = 0.0
+    anchor = anchor_of(graph)
+    s = _Settings(anchor, PosePattern(graph.n, graph.i, graph.j, anchor.free), ISOTROPIC, 1e-7, 1e-7, 100,
+                  LEVER_ESTIMATE)
+    start = solve(inlier_graph(graph, np.flatnonzero(w == 0.0)))
+    c2 = default_threshold(d)
+    w, t, R, _ = _tls_descent(graph, w, start.t, start.R, c2, trusted_measurements(graph, True), s)
+    assert np.flatnonzero(w == 0.0).tolist() == WRONG.tolist()
+    clean = solve(inlier_graph(graph, WRONG))
+    np.testing.assert_allclose(t, clean.t, atol=1e-6)

@@ -208,11 +208,6 @@ def _weighted_solve(graph: PoseGraph, w: np.ndarray, t: np.ndarray, R: np.ndarra
     return ps.t, ps.R, rs.converged and ps.converged
 
 
-def tls_cost(r2: np.ndarray, c2: float, trusted: np.ndarray) -> float:
-    """The TLS objective ``Σ min(r², c̄²)`` (trusted measurements: ``r²``)."""
-    return float(np.sum(np.where(trusted, r2, np.minimum(r2, c2))))
-
-
 def _binary_descent(graph: PoseGraph, w: np.ndarray, t: np.ndarray, R: np.ndarray, c2: float, trusted: np.ndarray,
                     s: _Settings) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """μ → ∞: alternate a solve with binary weights and ``w_k = [r_k² ≤ c̄²]`` until the set is stable.
@@ -240,21 +235,25 @@ def _fresh_solve(graph: PoseGraph, w: np.ndarray, s: _Settings) -> tuple[np.ndar
 def _tls_descent(graph: PoseGraph, w: np.ndarray, t: np.ndarray, R: np.ndarray, c2: float, trusted: np.ndarray,
                  s: _Settings) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """:func:`_binary_descent`, then re-admission: the rejected measurements with ``r² ≤ a·c̄²`` for
-    a = :data:`READMIT_FACTORS` in turn are tried back, and the new set (after its own descent) is kept
-    only if it lowers :func:`tls_cost` — a group of inliers that an outlier bent away (each alone
-    beyond c̄², together consistent) returns; the first try that does not lower the cost ends it."""
+    a = :data:`READMIT_FACTORS` in turn are tried back, and the new set (after its own descent) is
+    kept if it is larger and every measurement in it has ``r² ≤ c̄²`` at its estimate — the
+    maximum-consensus rule: of two sets that each pass the χ² test everywhere, the larger.  A group
+    of inliers that an outlier bent away (each alone beyond c̄², together consistent) returns.  Not
+    the TLS cost ``Σ min(r², c̄²)``: dropping a group that ties a region lets the rest relax by more
+    than the c̄² each drop costs (torus3D with 5 % outliers: 52 inliers, r² ≤ 0.84 c̄² at the
+    outlier-free optimum, rejected at a TLS cost 0.07 % below it).  The first try that does not
+    give a larger consistent set ends it."""
     w, t, R, converged = _binary_descent(graph, w, t, R, c2, trusted, s)
-    cost = tls_cost(residuals(graph, t, R, s.information), c2, trusted)
     for factor in READMIT_FACTORS:
         r2 = residuals(graph, t, R, s.information)
         trial = np.where((w == 1.0) | (r2 <= factor * c2), 1.0, 0.0)
         if np.array_equal(trial, w):
             continue
         w2, t2, R2, converged2 = _binary_descent(graph, trial, t, R, c2, trusted, s)
-        cost2 = tls_cost(residuals(graph, t2, R2, s.information), c2, trusted)
-        if cost2 >= cost:
+        passes = (residuals(graph, t2, R2, s.information) <= c2) | trusted
+        if np.sum(w2) <= np.sum(w) or not np.all(passes[w2 == 1.0]):
             break
-        w, t, R, converged, cost = w2, t2, R2, converged2, cost2
+        w, t, R, converged = w2, t2, R2, converged2
     return w, t, R, converged
 
 
