@@ -19,6 +19,8 @@ from swarmpose.pgo.robust import (
     GNC_GM,
     GNC_TLS,
     RobustOptions,
+    chi2_quantile,
+    chi2_tails,
     default_threshold,
     gm_weights,
     inlier_graph,
@@ -79,6 +81,18 @@ def test_default_thresholds_are_the_chi_square_quantiles() -> None:
     # χ²(0.99) quantiles of 3 and 6 degrees of freedom, from the tables
     assert default_threshold(2) == pytest.approx(11.3449, abs=1e-4)
     assert default_threshold(3) == pytest.approx(16.8119, abs=1e-4)
+
+
+@settings(max_examples=200, deadline=None)
+@given(p=st.floats(1e-9, 1.0 - 1e-9), k=st.integers(1, 12))
+def test_chi_square_quantile_and_tails_match_scipy(p: float, k: int) -> None:
+    """The closed-form χ² tails and their bisected inverse against scipy.stats."""
+    from scipy.stats import chi2
+
+    x = chi2_quantile(p, k)
+    assert x == pytest.approx(chi2.ppf(p, k), rel=1e-10)
+    lower, upper = chi2_tails(x, k)
+    assert lower == pytest.approx(chi2.cdf(x, k), rel=1e-12) and upper == pytest.approx(chi2.sf(x, k), rel=1e-12)
 
 
 def test_cli_reports_rejected_and_weights_and_writes_the_inlier_graph(run_cli: RunCli, tmp_path: Path) -> None:
@@ -144,3 +158,28 @@ def test_gm_weights_minimise_the_black_rangarajan_dual(c2: float, r2: float) -> 
     grid = np.linspace(0.0, 1.0, 20001)
     best = grid[np.argmin(grid * r2 + mu * c2 * (np.sqrt(grid) - 1.0) ** 2)]
     assert gm_weights(np.array([r2]), c2, mu)[0] == pytest.approx(best, abs=1e-3)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_readmission_returns_wrongly_rejected_inliers(d: int) -> None:
+    """The final TLS stage (binary descent, then re-admission) started from a set that also rejects
+    six inliers ends with exactly the wrong measurements rejected, at the plain solve without them."""
+    from swarmpose.pgo.cost import ISOTROPIC
+    from swarmpose.pgo.linearise import LEVER_ESTIMATE
+    from swarmpose.pgo.pattern import PosePattern
+    from swarmpose.pgo.pipeline import anchor_of
+    from swarmpose.pgo.robust import _Settings, _tls_descent, trusted_measurements
+
+    graph = graph_with_outliers(d)
+    w = np.ones(graph.m)
+    w[WRONG] = 0.0
+    w[[30, 44, 52, 71, 88, 101]] = 0.0
+    anchor = anchor_of(graph)
+    s = _Settings(anchor, PosePattern(graph.n, graph.i, graph.j, anchor.free), ISOTROPIC, 1e-7, 1e-7, 100,
+                  LEVER_ESTIMATE)
+    start = solve(inlier_graph(graph, np.flatnonzero(w == 0.0)))
+    c2 = default_threshold(d)
+    w, t, R, _ = _tls_descent(graph, w, start.t, start.R, c2, trusted_measurements(graph, True), s)
+    assert np.flatnonzero(w == 0.0).tolist() == WRONG.tolist()
+    clean = solve(inlier_graph(graph, WRONG))
+    np.testing.assert_allclose(t, clean.t, atol=1e-6)
