@@ -23,7 +23,7 @@ def _agent_parser() -> argparse.ArgumentParser:
 def test_the_agent_parser_has_one_robust_flag_with_both_families_choices() -> None:
     parser = _agent_parser()
     (action,) = [a for a in parser._actions if "--robust" in a.option_strings]
-    assert list(action.choices) == ["none", "pairwise", "gnc-tls"]
+    assert list(action.choices or ()) == ["none", "pairwise", "gnc-tls"]
     consensus = AgentSettings.from_namespace(parser.parse_args(["--robust", "pairwise", "--threshold", "30"]))
     assert consensus.options().robust == "pairwise" and consensus.options().threshold == 30.0
     gn = AgentSettings.from_namespace(parser.parse_args(["--estimator", "gauss-newton", "--robust", "gnc-tls"]))
@@ -62,6 +62,6 @@ def test_merging_unites_choices_and_helps_and_refuses_two_fields_on_one_flag() -
     add_flags(parser, _A)
     add_flags(parser, _B)
     (action,) = [a for a in parser._actions if "--x" in a.option_strings]
-    assert list(action.choices) == ["a", "b", "c"] and action.help == "first; second"
+    assert list(action.choices or ()) == ["a", "b", "c"] and action.help == "first; second"
     with pytest.raises(ValueError, match="two different fields"):
         add_flags(parser, _C)
