@@ -84,6 +84,13 @@ TEAM_BENCHES = (
 )
 
 
+def _write_json(doc: Any, path: str | None, indent: int = 2) -> None:
+    """``--json PATH``: the document written atomically, and said so (nothing without a path)."""
+    if path:
+        write_atomically(path, json.dumps(doc, indent=indent) + "\n")
+        print(f"wrote {path}")
+
+
 def _simulate(args: argparse.Namespace) -> int:
     doc = bench_simulate(args.study, from_namespace(SimulateBench, args))
     if args.study == "scale":
@@ -111,27 +118,21 @@ def _solve(args: argparse.Namespace) -> int:
     print(f"load average (1, 5, 15 min): {', '.join(f'{x:.1f}' for x in load['start'])} at the start, "
           f"{', '.join(f'{x:.1f}' for x in load['end'])} at the end")
     print(f"ā (47) of a {args.grid}×{args.grid} grid (n = {grid['n']}): {grid['abar']:.6g} in {grid['time_s']:.3f} s")
-    if args.json:
-        write_atomically(args.json, json.dumps(doc, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    _write_json(doc, args.json)
     return 0
 
 
 def _robust(args: argparse.Namespace) -> int:
     doc = bench_robust(from_namespace(RobustBench, args), progress=_progress)
     print(robust_table(doc["cases"]))
-    if args.json:
-        write_atomically(args.json, json.dumps(doc, indent=2) + "\n")
-        print(f"wrote {args.json}")
+    _write_json(doc, args.json)
     return 0
 
 
 def _robust_consensus(args: argparse.Namespace) -> int:
     doc = bench_robust_consensus(from_namespace(RobustConsensusBench, args), progress=_progress)
     print(robust_consensus_table(doc))
-    if args.json:
-        write_atomically(args.json, json.dumps(doc, indent=1) + "\n")
-        print(f"wrote {args.json}")
+    _write_json(doc, args.json, indent=1)
     return 0
 
 
