@@ -10,9 +10,11 @@ from __future__ import annotations
 import argparse
 import sys
 import threading
+import time
 
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import Parser, positive_int
+from swarmpose.runtime.heap import HeapTrimmer
 from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 
@@ -39,8 +41,9 @@ def wait_for_stop(parent_pid: int | None) -> None:
     stop_on_signals(stop)
     if parent_pid is not None:
         watch_parent(parent_pid, stop)
+    heap = HeapTrimmer()
     while not stop.wait(0.2):
-        pass
+        heap.maybe_trim(time.monotonic())
 
 
 def run(args: argparse.Namespace) -> int:

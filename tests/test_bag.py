@@ -29,6 +29,7 @@ from swarmpose.tools.formats.bag import (
     TeamBag,
 )
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
+from swarmpose.tools.observe.history import ThinnedHistory
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
 from swarmpose.tools.observe.watch import observe
 from swarmpose.tools.scenarios.generators import paper_ring
@@ -135,7 +136,8 @@ def test_bad_updates_are_one_line_errors(tmp_path: Path) -> None:
 
 def fake_observer(judge: Any, estimates: dict[int, Any]) -> SimpleNamespace:
     """What :class:`BagRecorder` reads of an :class:`Observer` (its clock stands at 0)."""
-    return SimpleNamespace(judge=judge, estimates=estimates, history=[], distance=None, elapsed=lambda: 0.0)
+    return SimpleNamespace(judge=judge, estimates=estimates, history=ThinnedHistory(8, 8), distance=None,
+                           elapsed=lambda: 0.0)
 
 
 def test_the_recorder_writes_one_set_per_evaluation_of_the_whole_team(tmp_path: Path) -> None:
@@ -148,11 +150,11 @@ def test_the_recorder_writes_one_set_per_evaluation_of_the_whole_team(tmp_path: 
     with BagRecorder(tmp_path / "run.mcap", epoch_ns=epoch) as recorder:
         recorder.tick(observer)  # no judge yet
         fake.judge, fake.estimates = judge, {a: estimates[a] for a in judge.agents[:3]}
-        fake.history.append((0.5, -1.0))
+        fake.history.append(0.5, -1.0)
         recorder.tick(observer)  # the history grew, but two agents are missing
         fake.estimates = estimates
         for seconds in (1.25, 1.5):
-            fake.history.append((seconds, -2.0))
+            fake.history.append(seconds, -2.0)
             fake.distance = 10.0 ** -seconds
             recorder.tick(observer)
             recorder.tick(observer)  # no new evaluation: nothing written
@@ -171,7 +173,7 @@ def test_the_recorder_keeps_at_most_one_set_a_period(tmp_path: Path) -> None:
     fake.distance = 1e-3
     with BagRecorder(tmp_path / "run.mcap", epoch_ns=0, period_s=1.0) as recorder:
         for seconds in (0.0, 0.5, 0.99, 1.0, 2.5):
-            fake.history.append((seconds, -3.0))
+            fake.history.append(seconds, -3.0)
             recorder.tick(cast(Observer, fake))
     _, messages = read_bag(tmp_path / "run.mcap")
     assert [s for s, _ in messages[POSES_TOPIC]] == [0, 10**9, 25 * 10**8]
@@ -180,7 +182,7 @@ def test_the_recorder_keeps_at_most_one_set_a_period(tmp_path: Path) -> None:
 def test_the_recorder_of_a_gauss_newton_team_names_poses_by_pose_id(tmp_path: Path) -> None:
     judge, estimates, _ = simulated_team(paper_ring(4, seed=2), "gauss-newton")
     fake = fake_observer(judge, estimates)
-    fake.history.append((2.0, -7.0))
+    fake.history.append(2.0, -7.0)
     fake.distance = 1e-7
     with BagRecorder(tmp_path / "gn.mcap", epoch_ns=0) as recorder:
         recorder.tick(cast(Observer, fake))

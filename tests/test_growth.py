@@ -75,8 +75,10 @@ def test_long_series_are_thinned_and_keep_their_slope():
     assert MAX_POINTS < 5000
 
 
-def _inc(name: str, pid: int, t: np.ndarray, rss: np.ndarray) -> Incarnation:
-    return Incarnation(name, pid, t, {"rss_kib": rss, "fds": np.full(t.size, 20.0), "threads": np.full(t.size, 12.0)})
+def _inc(name: str, pid: int, t: np.ndarray, anon: np.ndarray, file_kib: np.ndarray | float = 20_000.0) -> Incarnation:
+    """A process whose resident set is ``anon`` plus ``file_kib`` of file pages."""
+    return Incarnation(name, pid, t, {"rss_kib": anon + file_kib, "anon_kib": anon, "fds": np.full(t.size, 20.0),
+                                      "threads": np.full(t.size, 12.0)})
 
 
 def test_footprint_fits_each_process_after_its_warm_up_and_judges_each_kind():
@@ -90,13 +92,26 @@ def test_footprint_fits_each_process_after_its_warm_up_and_judges_each_kind():
                      _inc("agent-1", 4, short, np.full(short.size, 41_000.0)),
                      _inc("router", 5, short, np.full(short.size, 30_000.0))], faults_start_s=40.0, warmup_s=30.0)
     rows = {r["pid"]: r for r in doc["processes"]}
-    assert rows[1]["fitted"] and rows[1]["rss_kib"]["fit"]["samples"] == 260  # t = 40 … 299
-    assert rows[1]["rss_kib"]["fit"]["slope_per_min"] == pytest.approx(600.0)
-    assert rows[3]["fitted"] and rows[3]["rss_kib"]["fit"]["samples"] == 20
+    assert rows[1]["fitted"] and rows[1]["anon_kib"]["fit"]["samples"] == 260  # t = 40 … 299
+    assert rows[1]["anon_kib"]["fit"]["slope_per_min"] == pytest.approx(600.0)
+    assert rows[3]["fitted"] and rows[3]["anon_kib"]["fit"]["samples"] == 20
     assert not rows[4]["fitted"] and not rows[5]["fitted"]
     kinds = doc["kinds"]
-    assert kinds["observer"]["verdict"] == GROWTH and kinds["observer"]["rss_kib"]["grows"] == ["observer (pid 1)"]
+    assert kinds["observer"]["verdict"] == GROWTH and kinds["observer"]["anon_kib"]["grows"] == ["observer (pid 1)"]
     assert kinds["agent"]["verdict"] == NO_GROWTH and kinds["agent"]["processes"] == 3
-    assert kinds["agent"]["fitted"] == 2 and kinds["agent"]["rss_kib"]["max"] == 41_000
-    assert kinds["router"]["verdict"] == NOT_FITTED and kinds["router"]["rss_kib"]["first"] == 30_000
+    assert kinds["agent"]["fitted"] == 2 and kinds["agent"]["anon_kib"]["max"] == 41_000
+    assert kinds["router"]["verdict"] == NOT_FITTED and kinds["router"]["anon_kib"]["first"] == 30_000
     assert not doc["no_growth"]
+
+
+def test_file_pages_read_in_are_fitted_but_not_judged():
+    """File pages climbing at 600 KiB/min (a library's code read in as it runs; anonymous memory flat)
+    show in the resident set's fit, but are no growth; the same climb in anonymous memory is."""
+    t = np.arange(0.0, 300.0)
+    climb = 10.0 * t
+    code = footprint([_inc("agent-0", 1, t, np.full(t.size, 20_000.0), 20_000.0 + climb)], 40.0, 30.0)
+    assert code["processes"][0]["rss_kib"]["fit"]["grows"] and not code["processes"][0]["anon_kib"]["fit"]["grows"]
+    assert code["kinds"]["agent"]["rss_kib"]["judged"] is False and code["kinds"]["agent"]["anon_kib"]["judged"]
+    assert code["kinds"]["agent"]["verdict"] == NO_GROWTH and code["no_growth"]
+    heap = footprint([_inc("agent-0", 1, t, 20_000.0 + climb)], 40.0, 30.0)
+    assert heap["kinds"]["agent"]["verdict"] == GROWTH

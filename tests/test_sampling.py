@@ -77,23 +77,29 @@ def test_a_reused_pid_is_not_an_orphan_but_an_unreaped_zombie_is(leaked):
     assert leftovers(started, []) == [] and leftovers([], [["--namespace", namespace]]) == []
 
 
-def _sample_self() -> tuple[int, int, int]:
+def _sample_self() -> tuple[int, int, int, int]:
     sample = sample_process(os.getpid())
     assert sample is not None
     return sample
 
 
 def test_sampling_this_process_reads_its_threads_descriptors_and_memory():
-    rss, fds, threads = _sample_self()
-    assert rss > 5_000 and fds == len(os.listdir("/proc/self/fd"))  # both count the descriptor listing the folder
+    rss, anon, fds, threads = _sample_self()
+    assert rss > 5_000 and 0 < anon < rss
+    assert fds == len(os.listdir("/proc/self/fd"))  # both count the descriptor listing the folder
+    block = bytearray(64 * 2**20)  # 64 MiB of zeroed, anonymous memory, resident once written
+    block[:: 4096] = b"\1" * len(block[:: 4096])
+    grown = _sample_self()
+    assert grown[1] - anon >= 60 * 1024 and grown[0] - rss >= 60 * 1024
+    del block
     stop = threading.Event()
     extra = [threading.Thread(target=stop.wait) for _ in range(3)]
     for t in extra:
         t.start()
     try:
-        assert _sample_self()[2] == threads + 3
+        assert _sample_self()[3] == threads + 3
         read, write = os.pipe()
-        assert _sample_self()[1] == fds + 2
+        assert _sample_self()[2] == fds + 2
         os.close(read)
         os.close(write)
     finally:

@@ -76,7 +76,7 @@ def test_a_short_soak_recovers_or_reports_every_fault_samples_every_process_and_
     assert doc["started_processes"] == len(by_kind["router"]) + len(by_kind["agent"])
     for r in rows:
         assert r["samples"] == len(r["series"]["t"]) >= 1
-        assert 5_000 < r["rss_kib"]["max"] < 2_000_000
+        assert 5_000 < r["rss_kib"]["max"] < 2_000_000 and 1_000 < r["anon_kib"]["max"] <= r["rss_kib"]["max"]
         assert 3 <= r["fds"]["first"] <= 500 and 1 <= r["threads"]["first"] <= 200
         assert r["rss_kib"]["first"] <= r["rss_kib"]["max"] and r["fds"]["last"] <= r["fds"]["max"]
     # the first processes lived the whole soak: sampled about every 0.5 s over 30 s, and fitted
@@ -87,7 +87,8 @@ def test_a_short_soak_recovers_or_reports_every_fault_samples_every_process_and_
         assert summary["verdict"] in (NO_GROWTH, GROWTH, NOT_FITTED)
         assert summary["processes"] == len(by_kind[kind])
     assert doc["no_growth"] == all(s["verdict"] == NO_GROWTH for s in doc["footprint"].values())
-    assert doc["growth_rule"]["floors"] == {"rss_kib": 1024.0, "fds": 1.0, "threads": 1.0}
+    assert doc["growth_rule"]["floors"] == {"rss_kib": 1024.0, "anon_kib": 1024.0, "fds": 1.0, "threads": 1.0}
+    assert doc["growth_rule"]["judged"] == ["anon_kib", "fds", "threads"]
     assert doc["load_average"]["max"] > 0
 
     # one progress line per episode, as each reconvergence window closed

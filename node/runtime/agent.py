@@ -38,6 +38,7 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.runtime import gil, state_file, wire, zconfig
 from swarmpose.runtime.estimator import Estimator
 from swarmpose.runtime.faults import Pause, ReceiveFaults
+from swarmpose.runtime.heap import HeapTrimmer
 from swarmpose.runtime.neighbours import NeighbourTable, is_newer
 from swarmpose.runtime.pacing import CONTROL_S, RateController
 from swarmpose.runtime.resume import Resumption, holder_tag
@@ -328,6 +329,7 @@ class Agent:
         # What start-up built (modules, the estimator's constants) lives as long as the process: out of
         # the collector's generations, so its full collections do not walk it again and again.
         gc.freeze()
+        heap = HeapTrimmer()
         heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
         clock = _LoopClock(time.monotonic(), 1.0 / opts.rate_hz if opts.rate_hz > 0 else IDLE_WAIT_S)
         controller = RateController(opts.rate_hz) if opts.adaptive_rate and opts.rate_hz > 0 else None
@@ -342,6 +344,7 @@ class Agent:
             if now - clock.last_publish >= heartbeat:
                 publish()
                 clock.last_publish = now
+            heap.maybe_trim(now)
             if now - clock.window_start >= 1.0:
                 self._rate = clock.window_count / (now - clock.window_start)
                 clock.window_start, clock.window_count = now, 0

@@ -3,8 +3,13 @@
 Each sampled process (:class:`~swarmpose.tools.bench.sampling.Incarnation`) is fitted from the end
 of the soak's warm-up, or ``warmup_s`` after its own first sample if it started later (a restarted
 agent or router settles first), and only when at least :data:`MIN_FIT_SAMPLES` samples remain; each
-of its quantities is judged by the rule of :mod:`swarmpose.tools.bench.growth`.  A process kind
-(router, agent, observer) shows *no growth beyond noise* when no fitted process of it grows.
+of its quantities is fitted by the rule of :mod:`swarmpose.tools.bench.growth`.  A process kind
+(router, agent, observer) shows *no growth beyond noise* when no fitted process of it grows in a
+:data:`JUDGED` quantity: its anonymous memory (what a leak would add to), descriptors and threads.
+The whole resident set is fitted and reported too, but not judged: its file-backed part is the code
+of the shared libraries, paged in as it first runs — a Zenoh client's first reconnection to a
+restarted router reads about 1 MiB of the library's code, once (docs/runtime.md, "Reliability: soak
+under chaos").
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ NO_GROWTH = "no growth beyond noise"
 GROWTH = "growth beyond noise"
 NOT_FITTED = "not fitted: no process of this kind lived long enough"
 KINDS = ("router", "agent", "observer")
+JUDGED = ("anon_kib", "fds", "threads")
 
 
 def fit_window(inc: Incarnation, faults_start_s: float, warmup_s: float) -> np.ndarray:
@@ -60,18 +66,19 @@ def _quantity_summary(rows: list[dict[str, Any]], q: str) -> dict[str, Any]:
                           "max": max(slopes) if slopes else None},
         "growth_max": max((r[q]["fit"]["growth"] for r in fitted), default=None),
         "grows": [f"{r['name']} (pid {r['pid']})" for r in fitted if r[q]["fit"]["grows"]],
+        "judged": q in JUDGED,
     }
 
 
 def kind_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """One process kind: how many processes, how many fitted, per quantity the medians of the fitted
     processes' first and last fitted samples (of all samples if none was fitted), the maximum, the
-    slopes (median, max), the largest growth and who grows; the verdict."""
+    slopes (median, max), the largest growth, who grows and whether it is judged; the verdict."""
     fitted = [r for r in rows if r["fitted"]]
     out: dict[str, Any] = {"processes": len(rows), "fitted": len(fitted)}
     for q in QUANTITIES:
         out[q] = _quantity_summary(rows, q)
-    grows = any(out[q]["grows"] for q in QUANTITIES)
+    grows = any(out[q]["grows"] for q in JUDGED)
     out["verdict"] = NOT_FITTED if not fitted else GROWTH if grows else NO_GROWTH
     return out
 

@@ -25,7 +25,7 @@ import numpy as np
 NOISE_K = 3.0
 MAD_TO_SIGMA = 1.4826
 # The smallest growth over a series that counts, per quantity sampled.
-FLOORS = {"rss_kib": 1024.0, "fds": 1.0, "threads": 1.0}
+FLOORS = {"rss_kib": 1024.0, "anon_kib": 1024.0, "fds": 1.0, "threads": 1.0}
 # Longer series are thinned evenly to this many points (the pairs grow as n²).
 MAX_POINTS = 1000
 RULE = (f"growth = Theil–Sen slope × span of the fitted samples; grows beyond noise iff growth > "

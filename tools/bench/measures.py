@@ -32,11 +32,13 @@ def pss_mib(pid: int) -> float:
     return 0.0
 
 
-def status_fields(pid: int) -> tuple[int, int]:
-    """(resident set size in KiB, threads) of a live process, from ``/proc/PID/status`` (``VmRSS``,
-    ``Threads``; OSError once it is gone, KeyError for a zombie, which has no ``VmRSS``)."""
+def status_fields(pid: int) -> tuple[int, int, int]:
+    """(resident set size in KiB, its anonymous part in KiB, threads) of a live process, from
+    ``/proc/PID/status`` (``VmRSS``, ``RssAnon``, ``Threads``; OSError once it is gone, KeyError for a
+    zombie, which has no ``VmRSS``).  The rest of the resident set is file pages — mostly the code of
+    the shared libraries, read in as it first runs — and shared memory."""
     fields = dict(line.split(":", 1) for line in Path(f"/proc/{pid}/status").read_text().splitlines() if ":" in line)
-    return int(fields["VmRSS"].split()[0]), int(fields["Threads"])
+    return int(fields["VmRSS"].split()[0]), int(fields["RssAnon"].split()[0]), int(fields["Threads"])
 
 
 def open_fds(pid: int) -> int:

@@ -23,7 +23,7 @@ from swarmpose.tools.launch.processes import ProcessGroup
 from swarmpose.tools.observe.observer import Observer
 
 OBSERVER = "observer"
-QUANTITIES = ("rss_kib", "fds", "threads")
+QUANTITIES = ("rss_kib", "anon_kib", "fds", "threads")
 # Columns of a sample row: observer time (s), pid, then the quantities.
 _T, _PID = 0, 1
 
@@ -42,11 +42,11 @@ def read_cmdline(pid: int) -> list[str] | None:
     return raw.decode(errors="replace").split("\0")[:-1] or None
 
 
-def sample_process(pid: int) -> tuple[int, int, int] | None:
-    """(RSS KiB, open fds, threads) of a live process; None if it is gone or a zombie."""
+def sample_process(pid: int) -> tuple[int, int, int, int] | None:
+    """(RSS KiB, anonymous RSS KiB, open fds, threads) of a live process; None if it is gone or a zombie."""
     try:
-        rss, threads = status_fields(pid)
-        return rss, open_fds(pid), threads
+        rss, anon, threads = status_fields(pid)
+        return rss, anon, open_fds(pid), threads
     except (OSError, KeyError):
         return None
 

@@ -30,7 +30,7 @@ from swarmpose.runtime.lease import lease_flag
 from swarmpose.runtime.pacing import AUTO, rate_flag
 from swarmpose.runtime.settings import AgentSettings
 from swarmpose.tools.bench.chaos import ChaosPlan, chaos_episodes, schedule_events
-from swarmpose.tools.bench.footprint import MIN_FIT_SAMPLES, footprint
+from swarmpose.tools.bench.footprint import JUDGED, MIN_FIT_SAMPLES, footprint
 from swarmpose.tools.bench.growth import FLOORS, NOISE_K, RULE
 from swarmpose.tools.bench.recovery import RecoveryTracker
 from swarmpose.tools.bench.sampling import ProcessSampler, leftovers
@@ -158,7 +158,8 @@ def bench_soak(options: SoakBench, progress: Callable[[dict[str, Any]], None] | 
         "lease_ms_used": report.get("lease_ms"), "first_all_alive_s": alive,
         "distance": report.get("distance_to_equilibrium"),
         "faults": faults, "episodes": [r.to_dict() for r in tracker.records],
-        "growth_rule": {"rule": RULE, "noise_k": NOISE_K, "floors": FLOORS, "min_fit_samples": MIN_FIT_SAMPLES,
+        "growth_rule": {"rule": RULE, "noise_k": NOISE_K, "floors": FLOORS, "judged": list(JUDGED),
+                        "min_fit_samples": MIN_FIT_SAMPLES,
                         "fit_from": "the end of the warm-up, or warmup_s after the process's first sample"},
         "footprint": prints["kinds"], "processes": prints["processes"], "no_growth": prints["no_growth"],
         "started_processes": len(sampler.started), "orphans": orphans, "ok": ok,

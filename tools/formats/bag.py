@@ -173,10 +173,10 @@ class BagRecorder:
         if self.epoch_ns is None:
             self.epoch_ns = time.time_ns() - int(observer.elapsed() * 1e9)
         judge, history = observer.judge, observer.history
-        if len(history) == self._seen:
+        if history.count == self._seen or history.last is None:
             return
-        self._seen = len(history)
-        at_s = history[-1][0]
+        self._seen = history.count
+        at_s = history.last[0]
         if judge is None or not set(judge.agents) <= observer.estimates.keys() or at_s - self._last_s < self.period_s:
             return
         t, R = judge.poses(observer.estimates)

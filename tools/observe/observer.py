@@ -27,12 +27,15 @@ from swarmpose.runtime.security import Security
 from swarmpose.tools.evaluation.truth import team_error_to_truth
 from swarmpose.tools.formats.poses import finite_pose_entries
 from swarmpose.tools.observe.feed import TeamFeed
+from swarmpose.tools.observe.history import ThinnedHistory
 
 STATUS_PERIOD_S = 0.5
 # The dashboard's Hz: iterations over the last RATE_WINDOW_S of status replies (at least two of them).
 RATE_WINDOW_S = 2.0
 # The report's convergence history: every evaluation (one a poll) up to this many, evenly thinned beyond.
 REPORT_HISTORY_POINTS = 600
+# The dashboard's sparkline: the last this many evaluations.
+SPARKLINE_POINTS = 200
 T = TypeVar("T")
 # How often an observer that reads estimates by query (gauss-newton teams) asks every agent.
 ESTIMATES_PERIOD_S = 0.5
@@ -145,7 +148,7 @@ class Observer:
         self.options = options
         self.make_judge = make_judge
         self.judge: Judge | None = None
-        self.history: list[tuple[float, float]] = []  # (elapsed s, log10 distance) per evaluation
+        self.history = ThinnedHistory(2 * REPORT_HISTORY_POINTS, SPARKLINE_POINTS)
         self.distance: float | None = None
         self.residual: float | None = None
         self.estimates: dict[int, Any] = {}
@@ -156,6 +159,7 @@ class Observer:
         self._last_meas = -math.inf
         self._last_estimates = -math.inf
         self._inconsistent_since: float | None = None
+        # (time, mean translation) at the first and the latest inconsistent evaluation
         self._mean_track: list[tuple[float, np.ndarray]] = []
         self._iterations: dict[int, collections.deque[tuple[float, int, int]]] = {}  # (time, inc, k) per status
         self.all_alive_s: float | None = None
@@ -180,11 +184,11 @@ class Observer:
         if judge is None or not set(judge.agents) <= self.estimates.keys():
             return self._check_timeout()
         self.distance, self.per_agent, self.residual = judge.evaluate(self.estimates)
-        self.history.append((self.elapsed(), log10_or_nan(self.distance)))
+        self.history.append(self.elapsed(), log10_or_nan(self.distance))
         alive = self.feed.alive_now()
         self._track_all_alive(set(judge.agents) <= alive)
         if not judge.consistent:
-            self._mean_track.append((now, judge.mean_translation(self.estimates)))
+            self._mean_track[1:] = [(now, judge.mean_translation(self.estimates))]
             if self._inconsistent_since is None:
                 self._inconsistent_since = now
             if now - self._inconsistent_since >= self.options.settle_s:
@@ -298,7 +302,7 @@ class Observer:
         total = len(self.judge.agents) if self.judge else max(len(ids), self.options.expected_agents or 0)
         return Snapshot(namespace=self.options.namespace, total=total,
                         alive=len(alive & set(ids)) if ids else len(alive), elapsed_s=self.elapsed(),
-                        distance=self.distance, history=[h for _, h in self.history[-200:]],
+                        distance=self.distance, history=[h for _, h in self.history.recent()],
                         rows=rows, diagnosis=self.diagnosis(), verdict=self.verdict, events=events)
 
     def report(self) -> dict[str, Any]:
@@ -335,7 +339,8 @@ class Observer:
             "equilibrium": None,
             "error_to_truth": None,
             "events": [{"t": t, "event": kind, "agent": a} for t, kind, a in self.feed.event_log()],
-            "history": [{"t": t, "log10_distance": h} for t, h in evenly_sampled(self.history, REPORT_HISTORY_POINTS)],
+            "history": [{"t": t, "log10_distance": h}
+                        for t, h in evenly_sampled(self.history.points(), REPORT_HISTORY_POINTS)],
             "faults": {str(a): {**s.get("counters", {}), "stale": s.get("stale"), "resumed_from": s.get("resumed_from"),
                                 "resume": s.get("resume"), "inc": s.get("inc")} for a, s in sorted(status.items())},
         }

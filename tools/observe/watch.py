@@ -10,6 +10,7 @@ from typing import Any
 from swarmpose import families
 from swarmpose.problem.scenario import load_scenario
 from swarmpose.runtime import zconfig
+from swarmpose.runtime.heap import HeapTrimmer
 from swarmpose.tools.observe.feed import TeamFeed
 from swarmpose.tools.observe.observer import ObserveOptions, Observer
 from swarmpose.tools.verdicts import EXIT_BY_VERDICT, TeamResult
@@ -38,9 +39,11 @@ def observe(options: ObserveOptions, dashboard: bool = False, abort: Callable[[]
 
             live = Dashboard().__enter__()
         verdict = reason = None
+        heap = HeapTrimmer()
         try:
             while verdict is None:
                 verdict = observer.poll()
+                heap.maybe_trim(time.monotonic())
                 for tick in on_tick:
                     tick(observer)
                 if live is not None:
