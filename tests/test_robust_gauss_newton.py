@@ -23,6 +23,7 @@ from swarmpose.pgo.robust import RobustOptions, solve_robust
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario, save_scenario
+from swarmpose.runtime import wire
 from swarmpose.tools.formats.g2o import write_g2o
 from swarmpose.tools.scenarios.corrupt import corrupt_scenario
 from swarmpose.tools.scenarios.generators import from_g2o
@@ -149,3 +150,30 @@ def test_cli_reports_rejected_and_refuses_stray_flags(run_cli: RunCli, tmp_path:
     code, _, err = run_cli("simulate", path, "--estimator", "gauss-newton", "--gn-method", "two-level", "--robust",
                            "gnc-tls", "--quiet")
     assert code != 0 and "block method" in err and "Traceback" not in err
+
+
+def test_agent_flags_build_the_robust_estimator_or_are_refused(tmp_path: Path) -> None:
+    from swarmpose.errors import SwarmposeError
+    from swarmpose.gauss_newton import make_estimator
+    from swarmpose.gauss_newton.block.estimator import BlockEstimator
+    from swarmpose.gauss_newton.messages import decode_pose_state
+    from swarmpose.gauss_newton.options import GaussNewtonOptions
+    from swarmpose.problem.agent_file import ScenarioAgent
+
+    scenario, _ = lattice_scenario(tmp_path, 4, 0.1)
+    data = ScenarioAgent(scenario, 1)
+    robust = make_estimator(data, GaussNewtonOptions(robust="gnc-tls", threshold=9.0))
+    assert isinstance(robust, BlockEstimator) and isinstance(robust.gn, RobustBlockAgent)
+    assert robust.gn.diameter == 3 and robust.gn.c2 == 9.0
+    state = decode_pose_state(robust.state_payload(0, 0, 0.0), 1, 2)
+    estimate = decode_pose_state(robust.estimate_payload(), 1, 2)
+    assert not isinstance(state, wire.Rejected) and state.robust is not None and state.robust.stage == 0
+    assert not isinstance(estimate, wire.Rejected) and estimate.robust is not None
+    assert estimate.robust.wi.size == int(robust.gn.ledger.mine.sum())
+    plain = make_estimator(data, GaussNewtonOptions())
+    plain_state = decode_pose_state(plain.state_payload(0, 0, 0.0), 1, 2)
+    assert not isinstance(plain_state, wire.Rejected) and plain_state.robust is None
+    with pytest.raises(SwarmposeError, match="--robust"):
+        make_estimator(data, GaussNewtonOptions(trust_odometry=True))
+    with pytest.raises(SwarmposeError, match="block method"):
+        make_estimator(data, GaussNewtonOptions(robust="gnc-tls", gn_method="two-level"))

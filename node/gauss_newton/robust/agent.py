@@ -125,6 +125,10 @@ class RobustBlockAgent:
     def version(self) -> int:
         return self.inner.version
 
+    @property
+    def settled(self) -> bool:
+        return self.inner.settled
+
     def may_step(self) -> bool:
         return self.inner.may_step()
 
