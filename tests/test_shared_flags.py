@@ -4,12 +4,15 @@ parser with both families' choices, each family refusing the other's values with
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 
-from swarmpose.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError, UsageError
 from swarmpose.gauss_newton import make_estimator
+from swarmpose.gauss_newton.options import GaussNewtonOptions
 from swarmpose.runtime.flags import add_flags, flag
 from swarmpose.runtime.settings import AgentSettings
 
@@ -35,11 +38,36 @@ def test_the_agent_parser_has_one_robust_flag_with_both_families_choices() -> No
         parser.parse_args(["--robust", "gnc-gm"])
 
 
-def test_a_family_refuses_the_other_familys_rule() -> None:
-    parser = _agent_parser()
-    gn = AgentSettings.from_namespace(parser.parse_args(["--estimator", "gauss-newton", "--robust", "pairwise"]))
+def test_a_family_refuses_the_other_familys_rule_when_built_without_the_parser() -> None:
     with pytest.raises(SwarmposeError, match="consensus estimator's; gauss-newton takes gnc-tls"):
-        make_estimator(None, gn.options())  # type: ignore[arg-type]  # refused before the data is read
+        make_estimator(None, GaussNewtonOptions(robust="pairwise"))  # type: ignore[arg-type]  # before the data
+
+
+@pytest.mark.parametrize(("flags", "says"), [
+    (["--estimator", "gauss-newton", "--robust", "pairwise"], "--robust pairwise is not the gauss-newton"),
+    (["--estimator", "consensus", "--robust", "gnc-tls"], "--robust gnc-tls is not the consensus"),
+    (["--estimator", "consensus", "--trust-odometry"], "--trust-odometry is the gauss-newton estimator's flag"),
+    (["--estimator", "gauss-newton", "--noise-t", "0.1"], "--noise-t is the consensus estimator's flag"),
+])
+def test_agent_and_spawn_refuse_the_other_familys_rules_with_a_usage_error(
+        run_cli: Callable[..., tuple[int, str, str]], scenario_file: Callable[..., Path], flags: list[str],
+        says: str) -> None:
+    path = scenario_file()
+    with pytest.raises(UsageError, match=says):
+        AgentSettings.from_namespace(_agent_parser().parse_args(flags))
+    for command in (["spawn", path, "--timeout", "5"], ["agent", "--scenario", path, "--id", "0"]):
+        code, out, err = run_cli(*command, *flags)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and says in lines[0] and "Traceback" not in err, (command, err)
+        assert out == ""
+
+
+def test_each_familys_own_robust_flags_are_accepted() -> None:
+    parser = _agent_parser()
+    for flags in (["--robust", "pairwise", "--threshold", "30", "--noise-t", "0.1"],
+                  ["--estimator", "gauss-newton", "--robust", "gnc-tls", "--threshold", "9", "--trust-odometry"]):
+        settings = AgentSettings.from_namespace(parser.parse_args(flags))
+        assert settings.options().threshold in (30.0, 9.0)
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,11 @@ def _merged(parser: argparse.ArgumentParser | argparse._ArgumentGroup, field: da
     return True
 
 
+def flag_fields(cls: type) -> list[tuple[dataclasses.Field[Any], Flag]]:
+    """The fields of ``cls`` that have a flag, each with its :class:`Flag`."""
+    return _flags(cls)
+
+
 def from_namespace(cls: type[T], args: argparse.Namespace, **extra: Any) -> T:
     """An instance of ``cls`` from the parsed flags (``extra`` sets the fields without one)."""
     values = {f.name: getattr(args, f.name) for f, _ in _flags(cls) if hasattr(args, f.name)}
