@@ -25,7 +25,7 @@ def test_four_agents_reject_the_centralized_set(tmp_path: Path) -> None:
     scenario, outliers = corrupt_scenario(from_g2o(tmp_path / "lattice.g2o", 4), 0.2, 1)
     path = tmp_path / "corrupted.json"
     save_scenario(scenario, path)
-    proc, report = spawn_team(path, tmp_path, "--estimator", "gauss-newton", "--robust", "gnc-tls", timeout=150.0,
+    proc, report = spawn_team(path, tmp_path, "--estimator", "gauss-newton", "--robust", "gnc-tls", timeout=110.0,
                               gone_within=8.0)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     g = measurement_graph(scenario)

@@ -17,8 +17,15 @@ fixes the binary set by ``w = [r² ≤ c̄²]``.  Here every agent runs the same
   for the others from their messages, and runs block Gauss–Newton on the reweighted local graph.
   Whether its decided weights are all 0 or 1 and unchanged is spread by min-consensus (AND).  If
   the whole team's were, the GNC path has ended and the next stages use ``μ = ∞``
-  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide:
-  the run is *done* and the agents keep stepping with those weights.  Otherwise μ ← 1.4μ.
+  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide.
+  Otherwise μ ← 1.4μ.
+* re-admission, the centralized maximum-consensus ladder (:func:`~swarmpose.pgo.robust.solve_robust`,
+  ``READMIT_FACTORS``) in two stages a rung: *trial* — each decider puts its rejected measurements
+  with ``r² ≤ a·c̄²`` back at weight 1 and the team re-solves; whether none came back is flooded (AND);
+  then, if some did, *check* — whether every measurement of the new set the agent decides has
+  ``r² ≤ c̄²`` at the re-solved estimate is flooded (AND).  The whole set passes: it is kept, next
+  rung; a member fails: every decider goes back to the set before the rung, and the run is *done*
+  (the agents keep stepping with those weights); after the last rung, done.
 
 Leaving a stage.  Local convergence only means the team's when it was reached on the neighbours'
 current values, so only *fresh* steps count: a step whose every neighbour's latest message is of
@@ -62,6 +69,7 @@ from swarmpose.pgo.robust import (
     MAX_DESCENT,
     MAX_OUTER,
     MU_STEP,
+    READMIT_FACTORS,
     RobustOptions,
     default_threshold,
     initial_mu,
@@ -121,6 +129,9 @@ class RobustBlockAgent:
         self._streak = 0
         self._counted: dict[int, int] = {}
         self._pending = False
+        self.rung: int | None = None  # the re-admission rung, once the descent has ended
+        self.checking = False
+        self._kept = self.w.copy()
 
     @property
     def agent(self) -> int:
@@ -288,13 +299,17 @@ class RobustBlockAgent:
             free = self.ledger.mine & ~self.ledger.trusted
             self.value = float(r2[free].max()) if free.any() else 0.0
             return
+        if self.rung is not None:
+            self._readmission(final)
+            return
         if stage == FLOOD:
             if final <= self.c2:
                 self.done = True
                 return
             self.mu = initial_mu(GNC_TLS, final, self.c2)
         elif self.descent and (final >= 1.0 or self.updates >= MAX_OUTER + MAX_DESCENT):
-            self.done = True
+            self.rung = 0
+            self._trial()
             return
         elif not self.descent and (final >= 1.0 or self.updates >= MAX_OUTER):
             self.descent = True
@@ -308,6 +323,43 @@ class RobustBlockAgent:
         self._update_weights()
         if self.descent and self._restarts:
             self._restart()
+
+    def _trial(self) -> None:
+        """A re-admission rung's first stage: the rejected measurements this agent decides with
+        ``r² ≤ a·c̄²`` (a = ``READMIT_FACTORS[rung]``) back at weight 1; flooded (min): none came back."""
+        assert self.rung is not None
+        r2 = self._residuals()
+        self._kept = self.w.copy()
+        back = self.ledger.mine & ~self.ledger.trusted & (self.w == 0.0) & (r2 <= READMIT_FACTORS[self.rung] * self.c2)
+        self.w[back] = 1.0
+        self.checking = False
+        self.value = 0.0 if back.any() else 1.0
+
+    def _check(self) -> None:
+        """A rung's second stage, at the estimate re-solved with the trial set: flooded (min), every
+        measurement of the set this agent decides has ``r² ≤ c̄²``."""
+        r2 = self._residuals()
+        kept = self.ledger.mine & ~self.ledger.trusted & (self.w == 1.0)
+        self.checking = True
+        self.value = 1.0 if bool(np.all(r2[kept] <= self.c2)) else 0.0
+
+    def _readmission(self, final: float) -> None:
+        """The team's decision at the end of a re-admission stage (module docstring): nothing came back
+        or the whole trial set passed — the next rung (after the last: done); something came back —
+        check it; a member failed — the set before the rung, done."""
+        if final < 1.0 and not self.checking:
+            self._check()
+            return
+        if final < 1.0:
+            mine = self.ledger.mine
+            self.w[mine] = self._kept[mine]
+            self.done = True
+            return
+        self.rung = 0 if self.rung is None else self.rung + 1
+        if self.rung == len(READMIT_FACTORS):
+            self.done = True
+            return
+        self._trial()
 
     def _update_weights(self) -> None:
         """The weights this agent decides for the new stage, and its flag: binary and unchanged."""
