@@ -80,7 +80,7 @@ from swarmpose.pgo.robust import (
 from swarmpose.problem.local_graph import LocalGraph
 
 # A stage's block Gauss–Newton has converged locally when a step lowers the local cost by at most
-# this fraction of it; it counts as converged after MAX_STAGE_STEPS steps in the stage anyway.
+# this fraction of it; it counts as converged after MAX_STAGE_STEPS fresh steps in the stage anyway.
 STAGE_DECREASE = 1e-6
 MAX_STAGE_STEPS = 20
 # Converged fresh steps in a row that make an agent ready (module docstring, "Leaving a stage").
@@ -355,7 +355,8 @@ class RobustBlockAgent:
             self.w[mine] = self._kept[mine]
             self.done = True
             return
-        self.rung = 0 if self.rung is None else self.rung + 1
+        assert self.rung is not None
+        self.rung += 1
         if self.rung == len(READMIT_FACTORS):
             self.done = True
             return
