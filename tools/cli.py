@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from swarmpose import __version__
 from swarmpose.errors import SwarmposeError, UsageError
 from swarmpose.runtime.arguments import Parser
-from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG, EXIT_USAGE
 
 # Modules that each contribute subcommands, in the order shown by --help.
 COMMAND_MODULES = (
@@ -62,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except UsageError as exc:
         print(f"swarmpose {args.command}: error: {exc} (see swarmpose {args.command} --help)", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     except SwarmposeError as exc:
         print(f"swarmpose {args.command}: error: {exc}", file=sys.stderr)
         return 1
