@@ -16,8 +16,9 @@ import scipy.sparse.linalg as spla
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarmpose.gauss_newton.two_level.coarse import coarse_space
 from swarmpose.gauss_newton.two_level.messages import decode_stage_state, encode_stage_state
-from swarmpose.gauss_newton.two_level.pcg import BlockSolver, Layout, SystemBuilder, coarse_space, pcg
+from swarmpose.gauss_newton.two_level.pcg import BlockSolver, SolverOptions, pcg
 from swarmpose.gauss_newton.two_level.stages import (
     DONE,
     EXCHANGE,
@@ -30,7 +31,10 @@ from swarmpose.gauss_newton.two_level.stages import (
     StageMessage,
     StagePayload,
     StageRunner,
+    check_topology,
+    relay_plan,
 )
+from swarmpose.gauss_newton.two_level.system import Layout, SystemBuilder
 from swarmpose.pgo.cost import ISOTROPIC
 from swarmpose.pgo.linearise import BlockSystem, linearise
 from swarmpose.pgo.pipeline import solve
@@ -100,16 +104,110 @@ def test_lost_messages_cost_hops_but_not_a_single_bit_of_the_result() -> None:
     assert np.array_equal(clean.t, lossy.t) and np.array_equal(clean.R, lossy.R)
 
 
-def test_parking_garage_reaches_the_centralized_optimum_where_block_updates_stall(
+def test_parking_garage_reaches_the_optimum_with_a_fraction_of_the_first_method_s_iterations_and_bytes(
         dataset: Callable[[str], Path]) -> None:
-    """docs/distributed.md: the block method is at gaps of 6e-2–5.6e-1 after 1000 rounds here."""
+    """Where block updates stall (docs/distributed.md: gaps of 6e-2–5.6e-1 after 1000 rounds),
+    garage in 4 agents, the same team three ways: deflated CG on a coarse space per system with
+    float32 vectors (the default), the same in float64, and the first form of the method (additive
+    two-level preconditioner, coarse space of the first linearisation, float64).  All reach the
+    RS+PS optimum; float32 moves the final cost by less than 1e-9 of it; the default needs at most
+    40 % of the first form's CG iterations, half its hops and 40 % of its bytes."""
     from swarmpose.tools.scenarios.generators import from_g2o
     from swarmpose.tools.simulation.gauss_newton import build_team
 
     team = build_team(from_g2o(dataset("parking-garage.g2o"), agents=4))
     f_star = solve(read_g2o(dataset("parking-garage.g2o")), "rs+ps").sesync.total
-    run = simulate_two_level(team)
-    assert run.finished and abs(run.cost - f_star) <= GAP * f_star
+    new = simulate_two_level(team)
+    double = simulate_two_level(team, options=SolverOptions(precision="double"))
+    first = simulate_two_level(team, options=SolverOptions("additive", "double"))
+    for run in (new, double, first):
+        assert run.finished and abs(run.cost - f_star) <= GAP * f_star
+    assert abs(new.cost - double.cost) <= 1e-9 * f_star
+    assert new.bytes_sent.sum() < 0.8 * double.bytes_sent.sum()
+    assert new.cg_iterations <= 0.4 * first.cg_iterations and new.hops <= 0.5 * first.hops
+    assert new.bytes_sent.sum() <= 0.4 * first.bytes_sent.sum()
+
+
+def test_float32_exchanges_leave_the_optimum_and_the_iterations_as_they_are() -> None:
+    """CG's vectors and the coarse modes rounded to float32 by their sender (which computes with
+    the rounded values): the same CG iteration counts, the same final cost to 1e-10, fewer bytes."""
+    team, f_star = trajectory_team(seed=12, n=48, agents=3)
+    single = simulate_two_level(team)
+    double = simulate_two_level(team, options=SolverOptions(precision="double"))
+    assert abs(single.cost - f_star) <= GAP * f_star and abs(single.cost - double.cost) <= 1e-10 * f_star
+    assert single.solves == double.solves and single.bytes_sent.sum() < double.bytes_sent.sum()
+
+
+def _connected_graph(n: int, parents: list[int], extra: list[tuple[int, int]]) -> dict[int, list[int]]:
+    """A random spanning tree (a parent below every v > 0) plus extra edges."""
+    edges = {(min(a, b), max(a, b)) for a, b in extra if a != b and a < n and b < n}
+    edges |= {(parents[v] % v, v) for v in range(1, n)}
+    graph: dict[int, list[int]] = {v: [] for v in range(n)}
+    for a, b in edges:
+        graph[a].append(b)
+        graph[b].append(a)
+    return {v: sorted(nbrs) for v, nbrs in graph.items()}
+
+
+def _distances(graph: dict[int, list[int]], origin: int) -> dict[int, int]:
+    """Hops from ``origin`` to every agent (breadth-first)."""
+    out, frontier = {origin: 0}, [origin]
+    while frontier:
+        following = []
+        for a in frontier:
+            for b in graph[a]:
+                if b not in out:
+                    out[b] = out[a] + 1
+                    following.append(b)
+        frontier = following
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 14), st.lists(st.integers(0, 10**6), min_size=14, max_size=14),
+       st.lists(st.tuples(st.integers(0, 13), st.integers(0, 13)), max_size=30))
+def test_the_relay_plan_delivers_every_contribution_in_as_few_hops_as_flooding(
+        n: int, parents: list[int], extra: list[tuple[int, int]]) -> None:
+    """Synchronous hops with only the plan's relays sending (once, the hop after they learn it):
+    every agent holds every contribution after exactly its distance to the origin; relays only
+    serve neighbours; in a complete graph nobody relays another agent's contribution."""
+    graph = _connected_graph(n, parents, extra)
+    team = list(range(n))
+    plan = relay_plan(team, check_topology(team, [np.array(graph[a], dtype=float) for a in team]))
+    for origin in team:
+        assert all(set(served) <= set(graph[relay]) for relay, served in plan[origin].items())
+        learnt = {origin: 0}
+        for hop in range(1, n + 1):
+            for a in [a for a, at in learnt.items() if a in plan[origin] and at == hop - 1]:
+                for b in graph[a]:
+                    learnt.setdefault(b, hop)
+        assert learnt == _distances(graph, origin)
+    complete = {a: [b for b in team if b != a] for a in team}
+    assert all(set(relay_plan(team, complete)[o]) == {o} for o in team)
+
+
+def test_the_relay_plan_sends_fewer_bytes_than_flooding_in_as_many_hops_to_the_same_bits(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same team with every agent relaying every contribution (no plan): the same estimates to
+    the bit and the same hops — the plan only leaves out repeats — and more bytes."""
+    import swarmpose.gauss_newton.two_level.agent as agent_module
+
+    team, _ = trajectory_team(seed=11, n=80, agents=6)
+    planned = simulate_two_level(team)
+    monkeypatch.setattr(agent_module, "relay_plan", lambda team, graph: None)
+    flooded = simulate_two_level(team)
+    assert np.array_equal(planned.t, flooded.t) and np.array_equal(planned.R, flooded.R)
+    assert planned.hops == flooded.hops and planned.bytes_sent.sum() < flooded.bytes_sent.sum()
+
+
+def test_a_topology_that_does_not_fit_is_refused() -> None:
+    team = [0, 1, 2]
+    with pytest.raises(ValueError, match="outside the team"):
+        check_topology(team, [np.array([1.0, 7.0]), np.array([0.0]), np.array([0.0])])
+    with pytest.raises(ValueError, match="not symmetric"):
+        check_topology(team, [np.array([1.0]), np.array([2.0]), np.array([1.0])])
+    with pytest.raises(ValueError, match="not connected"):
+        check_topology(team, [np.array([1.0]), np.array([0.0]), np.array([])])
 
 
 def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
@@ -135,10 +233,15 @@ def test_the_stage_runner_ignores_messages_that_do_not_fit() -> None:
         assert np.all(rows == b) and slots.size == local.receives[b].size
 
 
+def _exchange_payload(ids: list[int], w: int, seed: int, single: bool) -> StagePayload:
+    rows = np.random.default_rng(seed).normal(size=(len(set(ids)), w))
+    return StagePayload(EXCHANGE, ids=np.array(sorted(set(ids)), dtype=np.int64),
+                        rows=rows.astype(np.float32).astype(np.float64) if single else rows, single=single)
+
+
 _payload = st.one_of(
-    st.builds(lambda ids, w, seed: StagePayload(EXCHANGE, ids=np.array(sorted(set(ids)), dtype=np.int64),
-                                                rows=np.random.default_rng(seed).normal(size=(len(set(ids)), w))),
-              st.lists(st.integers(0, 10**6), max_size=20), st.integers(0, 12), st.integers(0, 1000)),
+    st.builds(_exchange_payload, st.lists(st.integers(0, 10**6), max_size=20), st.integers(0, 12),
+              st.integers(0, 1000), st.booleans()),
     st.builds(lambda known: StagePayload(GATHER, known={a: np.array(v) for a, v in known.items()}),
               st.dictionaries(st.integers(0, 200), st.lists(st.floats(allow_nan=False, allow_infinity=False,
                                                                        width=64), max_size=8), max_size=10)),
@@ -162,6 +265,7 @@ def test_stage_messages_round_trip(current: StagePayload, previous: StagePayload
         if sent.kind == EXCHANGE:
             assert sent.ids is not None and sent.rows is not None and got.ids is not None and got.rows is not None
             assert np.array_equal(got.ids, sent.ids) and np.array_equal(got.rows, sent.rows)
+            assert got.single == sent.single
         if sent.kind == GATHER:
             assert sent.known is not None and got.known is not None
             assert got.known.keys() == sent.known.keys()
@@ -187,6 +291,17 @@ def test_malformed_stage_messages_name_their_fault() -> None:
     as_list = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
                              "cur": {"kind": "exchange", "ids": [1, 2], "width": 3, "rows": [1.0] * 6}, "prev": None})
     assert decode_stage_state(as_list, 2) == Rejected("type")
+    rows = {"kind": "exchange", "ids": [1, 2], "width": 3}
+    for dtype, data, reason in (("f4", np.ones(6).tobytes(), "shape"), ("f2", np.ones(6).tobytes(), "type"),
+                                ("f4", np.full(6, np.inf, dtype="<f4").tobytes(), "nonfinite")):
+        bad = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1,
+                             "cur": {**rows, "dtype": dtype, "rows": data}, "prev": None})
+        assert decode_stage_state(bad, 2) == Rejected(reason)
+    f4 = decode_stage_state(msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": 1, "prev": None,
+                                           "cur": {**rows, "dtype": "f4",
+                                                   "rows": np.arange(6, dtype="<f4").tobytes()}}), 2)
+    assert not isinstance(f4, Rejected) and f4.current.rows is not None and f4.current.single
+    assert np.array_equal(f4.current.rows, np.arange(6.0).reshape(2, 3))
     odd = msgpack.packb({"v": 1, "id": 2, "inc": 1, "k": 1, "stamp": 0.0, "stage": -1,
                          "cur": {"kind": "done"}, "prev": None})
     assert decode_stage_state(odd, 2) == Rejected("type")
@@ -196,7 +311,7 @@ def test_sparse_and_dense_coarse_modes_span_the_same_soft_subspace(monkeypatch: 
     """Large blocks get their modes from shift-invert Lanczos; they are the dense solver's lowest
     modes of (N_A, H_AA) — the six rigid motions (a multiple eigenvalue) included: same Rayleigh
     quotients, H_AA-orthonormal."""
-    import swarmpose.gauss_newton.two_level.pcg as two_level
+    import swarmpose.gauss_newton.two_level.coarse as two_level
 
     team, _ = trajectory_team(seed=3, n=120, agents=2)
     local = team.locals[1]

@@ -4,8 +4,8 @@ Synchronous hops: in each hop every agent reads the newest message each neighbou
 previous hop, advances as far as it can, and sends its message — one hop is one message latency.
 Message loss (``drop`` ∈ [0, 1)) is a message that does not arrive in that hop: its sender's
 next message (or the same one, re-sent as the runtime's heartbeat does) carries the same
-information, so loss only costs hops.  Bytes: 8 per float64 of a payload (ids included), one
-message per neighbour agent per hop in which the sender had something new.
+information, so loss only costs hops.  Bytes: the encoded size of a message (what the runtime's
+receivers count), once per neighbour agent, per hop in which the sender had something new.
 """
 
 from __future__ import annotations
@@ -16,7 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarmpose.gauss_newton.two_level.agent import TwoLevelAgent
-from swarmpose.gauss_newton.two_level.stages import StageMessage, StagePayload, StageRunner
+from swarmpose.gauss_newton.two_level.messages import encode_stage_state
+from swarmpose.gauss_newton.two_level.pcg import SolverOptions
+from swarmpose.gauss_newton.two_level.stages import StageMessage, StageRunner
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.tools.simulation.consensus import ProgressFn
 from swarmpose.tools.simulation.gauss_newton import Team
@@ -24,20 +26,9 @@ from swarmpose.tools.simulation.gauss_newton import Team
 MAX_HOPS = 2_000_000
 
 
-def payload_floats(payload: StagePayload | None) -> int:
-    """Float64 values a payload carries (its wire size is about 8 bytes each)."""
-    if payload is None:
-        return 0
-    if payload.rows is not None:
-        assert payload.ids is not None  # an exchange payload carries both
-        return payload.rows.size + payload.ids.size
-    if payload.known is not None:
-        return sum(v.size + 1 for v in payload.known.values())
-    return 0
-
-
 def message_bytes(msg: StageMessage) -> int:
-    return 8 * (payload_floats(msg.current) + payload_floats(msg.previous)) + 32
+    """The size of a message on the wire (:func:`~swarmpose.gauss_newton.two_level.messages.encode_stage_state`)."""
+    return len(encode_stage_state(msg.id, 0, 0, 0.0, msg.stage, msg.current, msg.previous))
 
 
 @dataclass
@@ -88,11 +79,11 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max
 
 def simulate_two_level(team: Team, init: str = "chordal", coarse_first: int | None = None,
                        drop: float = 0.0, seed: int = 0, max_hops: int = MAX_HOPS,
-                       progress: ProgressFn | None = None) -> TwoLevelRun:
+                       progress: ProgressFn | None = None, options: SolverOptions | None = None) -> TwoLevelRun:
     """Run every agent of ``team`` to the end of its program (or ``max_hops``)."""
     started = time.perf_counter()
     ids = [local.agent for local in team.locals]
-    agents = [TwoLevelAgent(local, ids, init, coarse_first) for local in team.locals]
+    agents = [TwoLevelAgent(local, ids, init, coarse_first, options) for local in team.locals]
     hops, sent, messages = run_stages([a.runner for a in agents], drop, seed, max_hops, progress)
     d = team.graph.dimension
     t, R = np.zeros((team.graph.n, d)), np.zeros((team.graph.n, d, d))

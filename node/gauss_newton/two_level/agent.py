@@ -10,6 +10,7 @@ team's exact Gauss–Newton step up to the CG tolerance, so the iterates are PS'
 
 Stages, all agents in lock-step (same stage count: every decision comes from gathered numbers):
 
+0. gather every agent's neighbour ids: the agent graph, whose relay plan the later gathers use;
 1. ``rotation``: exchange the separator values of the relaxed rotations (the initial ones);
    solve the chordal relaxation ``min Σ κ‖X_j − R̃ᵀX_i‖²`` (X = Mᵀ, pose 0 held) for its d
    right-hand sides at once; project onto SO(d);
@@ -22,9 +23,8 @@ Stages, all agents in lock-step (same stage count: every decision comes from gat
    most ``SETTLED_DECREASE``·f, when no length lowers it, or after ``MAX_OUTER`` steps.
 
 Cost bookkeeping: each agent contributes the measurements whose first pose it owns, so the
-gathered parts sum to f.  The coarse spaces are built once per system (rotation, positions,
-Gauss–Newton: at the first linearisation) and the block factors refreshed per linearisation;
-a preconditioner only has to be fixed within one solve.  The agents must run through together:
+gathered parts sum to f.  The block factors and (deflated CG) the coarse space are built for
+every linear system, at its linearisation point.  The agents must run through together:
 a restarted agent cannot rejoin (the block method can).
 """
 
@@ -36,7 +36,8 @@ import numpy as np
 
 from swarmpose.gauss_newton.block.step import SETTLED_DECREASE
 from swarmpose.gauss_newton.phases import FINISHED, GAUSS_NEWTON, ROTATION, TRANSLATION
-from swarmpose.gauss_newton.two_level.pcg import COARSE_FIRST, COARSE_MOST, MODES_MOST, Layout, TeamSolver
+from swarmpose.gauss_newton.two_level.coarse import COARSE_FIRST, COARSE_MOST, MODES_MOST
+from swarmpose.gauss_newton.two_level.pcg import SolverOptions, TeamSolver
 from swarmpose.gauss_newton.two_level.stages import (
     Exchange,
     Exchanged,
@@ -45,7 +46,10 @@ from swarmpose.gauss_newton.two_level.stages import (
     Program,
     StageMessage,
     StageRunner,
+    check_topology,
+    relay_plan,
 )
+from swarmpose.gauss_newton.two_level.system import Layout
 from swarmpose.geometry.rotation import project, retract, rotation_dim
 from swarmpose.pgo.cost import ISOTROPIC, sesync_cost
 from swarmpose.pgo.linearise import linearise
@@ -65,11 +69,12 @@ class TwoLevelAgent:
     modes an agent computes first (default ⌈COARSE_FIRST / team size⌉; it keeps those below
     ``MODE_THRESHOLD``, computing more up to min(⌈COARSE_MOST / team size⌉, MODES_MOST) while
     all are);
-    ``init``: ``chordal`` or ``given``.
+    ``init``: ``chordal`` or ``given``; ``options``: how the linear systems are solved
+    (:class:`~swarmpose.gauss_newton.two_level.pcg.SolverOptions`).
     """
 
     def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal",
-                 coarse_first: int | None = None) -> None:
+                 coarse_first: int | None = None, options: SolverOptions | None = None) -> None:
         self.local = local
         self.team = sorted(team)
         d = local.dimension
@@ -83,6 +88,7 @@ class TwoLevelAgent:
         self.outer = 0
         self.cg_iterations = 0
         self.solves: list[int] = []
+        self.options = options or SolverOptions()
         moving = ~local.anchored
         self._layouts = {name: Layout(local, moving, block) for name, block in
                          (("rotation", d), ("position", 1), ("pose", d + rotation_dim(d)))}
@@ -129,7 +135,14 @@ class TwoLevelAgent:
         self.solves.append(iterations)
         return step
 
+    def _topology(self) -> Program[None]:
+        """Gather every agent's neighbour ids, so that the stage runner relays each contribution of
+        the later gathers along a few agents only (:func:`~swarmpose.gauss_newton.two_level.stages.relay_plan`)."""
+        lists: Gathered = yield Gather(np.array(self.local.neighbours, dtype=np.float64))
+        self.runner.plan = relay_plan(self.team, check_topology(self.team, lists))
+
     def _program(self, init: str) -> Program[None]:
+        yield from self._topology()
         if init == "chordal":
             yield from self._chordal_rotations()
             self.phase = TRANSLATION
@@ -147,7 +160,7 @@ class TwoLevelAgent:
         jacobian = np.concatenate([-Rt, np.broadcast_to(np.eye(d), (g.m, d, d))], axis=2)
         weight = g.kappa[:, None, None] * np.eye(d)
         residual = X[g.j] - Rt @ X[g.i]
-        solver = TeamSolver(layout, self.team, self._first, self._most)
+        solver = TeamSolver(layout, self.team, self._first, self._most, self.options)
         step = yield from self._solve(solver, jacobian, weight, residual)
         X_own = X[: local.k]
         X_own[layout.free] += step.reshape(int(layout.free.sum()), d, d)
@@ -162,7 +175,7 @@ class TwoLevelAgent:
         jacobian = np.broadcast_to(np.array([[-1.0, 1.0]]), (g.m, 1, 2))
         weight = g.tau[:, None, None]
         residual = (t_all[g.j] - t_all[g.i] - np.einsum("kab,kb->ka", R_all[g.i], g.t))[:, None, :]
-        solver = TeamSolver(layout, self.team, self._first, self._most)
+        solver = TeamSolver(layout, self.team, self._first, self._most, self.options)
         step = yield from self._solve(solver, jacobian, weight, residual)
         self.t = self.t.copy()
         self.t[layout.free] += step
@@ -174,7 +187,7 @@ class TwoLevelAgent:
     def _gauss_newton(self) -> Program[None]:
         d = self.local.dimension
         layout = self._layouts["pose"]
-        solver = TeamSolver(layout, self.team, self._first, self._most)
+        solver = TeamSolver(layout, self.team, self._first, self._most, self.options)
         t_foreign, R_foreign = yield from self._exchange_values(self.t, self.R)
         t_all, R_all = np.concatenate([self.t, t_foreign]), np.concatenate([self.R, R_foreign])
         self.cost = yield from self._team_cost(t_all, R_all)

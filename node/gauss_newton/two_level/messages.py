@@ -3,15 +3,20 @@
 ::
 
     state:  {"v": 1, "id", "inc", "k", "stamp", "stage": int, "cur": P, "prev": P | null}
-            P = {"kind": "exchange", "ids": [pose ids], "width": w, "rows": bin(w·len(ids) float64)}
+            P = {"kind": "exchange", "ids": [pose ids], "width": w, "rows": bin(w·len(ids) values)
+                 [, "dtype": "f4"]}
               | {"kind": "gather", "known": [[agent id, bin(float64)], ...], "have": [agent ids]}
               | {"kind": "done"}
             ("known": the contributions some neighbour still lacks; "have": all the sender holds)
 
-Float arrays travel as little-endian float64 bytes: a Gauss–Newton exchange carries 6 floats a
-separator pose every CG iteration, and decoding lists of floats dominated the agents' time
-(``docs/distributed.md``).  Decoding gives the :class:`~swarmpose.gauss_newton.two_level.stages.StageMessage`
-the stage runner consumes, with the transport's ``inc``, ``k`` and ``stamp`` filled in.
+Float arrays travel as little-endian bytes: a Gauss–Newton exchange carries 6 numbers a separator
+pose every CG iteration, and decoding lists of floats dominated the agents' time
+(``docs/distributed.md``).  Exchange rows are float64 unless ``"dtype": "f4"`` says float32: CG's
+preconditioned residual and the coarse modes' separator rows, which the sender rounded and
+computes with itself (:class:`~swarmpose.gauss_newton.two_level.pcg.SolverOptions`); without
+the key a message is byte for byte the float64 one.  Decoding gives the
+:class:`~swarmpose.gauss_newton.two_level.stages.StageMessage` the stage runner consumes, with the
+transport's ``inc``, ``k`` and ``stamp`` filled in.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ from swarmpose.runtime.wire import VERSION, Rejected, check_stamp, envelope, flo
 MAX_STAGE_BYTES = 1 << 26
 MAX_STAGE_ENTRIES = 1 << 20
 MAX_STAGE_WIDTH = 4096
+FLOAT32 = np.dtype("<f4")
 
 
 def _pack_payload(payload: StagePayload | None) -> dict[str, Any] | None:
@@ -34,8 +40,9 @@ def _pack_payload(payload: StagePayload | None) -> dict[str, Any] | None:
         return None
     if payload.kind == EXCHANGE:
         rows = np.asarray(payload.rows, dtype=np.float64)
-        return {"kind": EXCHANGE, "ids": [int(v) for v in np.asarray(payload.ids)], "width": int(rows.shape[1]),
-                "rows": float_bytes(rows)}
+        packed = {"kind": EXCHANGE, "ids": [int(v) for v in np.asarray(payload.ids)], "width": int(rows.shape[1]),
+                  "rows": np.ascontiguousarray(rows, dtype=FLOAT32).tobytes() if payload.single else float_bytes(rows)}
+        return {**packed, "dtype": "f4"} if payload.single else packed
     if payload.kind == GATHER:
         known = payload.known or {}
         return {"kind": GATHER, "known": [[int(a), float_bytes(v)] for a, v in known.items()],
@@ -57,10 +64,26 @@ def _exchange(value: dict[str, Any]) -> StagePayload | Rejected:
     width = value["width"]
     if isinstance(poses, Rejected) or not is_int(width) or not 0 <= width <= MAX_STAGE_WIDTH:
         return Rejected("type")
-    rows = float_array(value["rows"], poses.size * width)
+    dtype = value.get("dtype", "f8")
+    if dtype not in ("f4", "f8"):
+        return Rejected("type")
+    single, length = dtype == "f4", poses.size * width
+    rows = _float32_array(value["rows"], length) if single else float_array(value["rows"], length)
     if isinstance(rows, Rejected):
         return rows
-    return StagePayload(EXCHANGE, ids=poses, rows=rows.reshape(poses.size, width))
+    return StagePayload(EXCHANGE, ids=poses, rows=rows.reshape(poses.size, width), single=single)
+
+
+def _float32_array(value: Any, length: int) -> np.ndarray | Rejected:
+    """float32 values from msgpack bytes (as float64): the right length and all finite."""
+    if not isinstance(value, bytes):
+        return Rejected("type")
+    if len(value) != length * FLOAT32.itemsize:
+        return Rejected("shape")
+    arr = np.frombuffer(value, dtype=FLOAT32).astype(np.float64)
+    if not np.all(np.isfinite(arr)):
+        return Rejected("nonfinite")
+    return arr
 
 
 def _gather(value: dict[str, Any]) -> StagePayload | Rejected:

@@ -24,7 +24,7 @@ still carries its last payload, for the neighbours still completing it.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -40,10 +40,13 @@ T = TypeVar("T")
 @dataclass(frozen=True)
 class Exchange:
     """Stage request: this agent's separator rows ``(s, width)`` (``Layout.separator_ids`` order).
-    ``same_width``: the neighbours' rows must have this width too (else any width is taken)."""
+    ``same_width``: the neighbours' rows must have this width too (else any width is taken).
+    ``precision``: ``single`` sends the rows as float32 — the program rounded them already and
+    computes with the rounded values — else float64."""
 
     rows: np.ndarray
     same_width: bool = True
+    precision: str = "double"
 
 
 @dataclass(frozen=True)
@@ -67,14 +70,16 @@ Program = Generator[Exchange | Gather, Any, T]
 
 @dataclass(frozen=True)
 class StagePayload:
-    """What a message says about one stage: ``ids``/``rows`` (exchange); ``known``, the
-    contributions sent, and ``have``, every agent whose contribution the sender holds (gather)."""
+    """What a message says about one stage: ``ids``/``rows`` (exchange; ``single``: float32 on the
+    wire); ``known``, the contributions sent, and ``have``, every agent whose contribution the
+    sender holds (gather)."""
 
     kind: str
     ids: np.ndarray | None = None
     rows: np.ndarray | None = None
     known: dict[int, np.ndarray] | None = None
     have: tuple[int, ...] | None = None
+    single: bool = False
 
 
 @dataclass(frozen=True)
@@ -89,6 +94,57 @@ class StageMessage:
     inc: int = 0
     k: int = 0
     stamp: float = 0.0
+
+
+# Who relays which gather contribution: ``plan[origin][relay]`` = the neighbours of ``relay`` it
+# brings ``origin``'s contribution to (:func:`relay_plan`).
+Plan = dict[int, dict[int, tuple[int, ...]]]
+
+
+def relay_plan(team: list[int], neighbours: dict[int, list[int]]) -> Plan:
+    """Relays that bring every agent's contribution to every other in diam(agent graph) hops with
+    few transmissions.  Every message reaches all the sender's neighbours, so an agent relaying a
+    contribution serves all of them at once: for each origin, level by level of its breadth-first
+    tree, the agents of level d that relay are a greedy cover of level d + 1 (most uncovered first,
+    then the lowest id).  Deterministic: every agent computes the same plan from the same graph.
+    ``docs/distributed.md`` measures what it saves against flooding (every agent relaying every
+    contribution)."""
+    plan: Plan = {}
+    for origin in team:
+        level, seen = [origin], {origin}
+        relays: dict[int, tuple[int, ...]] = {}
+        while level:
+            following = sorted({b for a in level for b in neighbours[a]} - seen)
+            uncovered = set(following)
+            while uncovered:
+                best = min(level, key=lambda a: (-len(uncovered.intersection(neighbours[a])), a))
+                served = tuple(sorted(uncovered.intersection(neighbours[best])))
+                relays[best] = served
+                uncovered -= set(served)
+            seen |= set(following)
+            level = following
+        plan[origin] = relays
+    return plan
+
+
+def check_topology(team: list[int], lists: list[np.ndarray]) -> dict[int, list[int]]:
+    """The agent graph from every agent's gathered neighbour ids (team order): ids in the team,
+    symmetric and connected, else ValueError."""
+    members = set(team)
+    graph: dict[int, list[int]] = {}
+    for a, values in zip(team, lists, strict=True):
+        if np.any(values != np.round(values)) or not set(values.astype(np.int64).tolist()) <= members - {a}:
+            raise ValueError(f"agent {a}'s neighbour list names agents outside the team")
+        graph[a] = sorted(set(values.astype(np.int64).tolist()))
+    if any(a not in graph[b] for a in team for b in graph[a]):
+        raise ValueError("the gathered neighbour lists are not symmetric")
+    reached, frontier = {team[0]}, [team[0]]
+    while frontier:
+        frontier = [b for a in frontier for b in graph[a] if b not in reached]
+        reached |= set(frontier)
+    if reached != members:
+        raise ValueError("the gathered agent graph is not connected")
+    return graph
 
 
 class StageRunner:
@@ -113,6 +169,7 @@ class StageRunner:
         self.failure: str | None = None
         self._request: Exchange | Gather | None = None
         self._known: dict[int, np.ndarray] = {}
+        self.plan: Plan | None = None  # None: every agent relays every contribution (flooding)
         self._start(lambda: next(self._program))
 
     @property
@@ -208,7 +265,8 @@ class StageRunner:
         if self._request is None:
             return StagePayload(DONE)
         if isinstance(self._request, Exchange):
-            return StagePayload(EXCHANGE, ids=self.separator_ids, rows=np.asarray(self._request.rows, dtype=np.float64))
+            return StagePayload(EXCHANGE, ids=self.separator_ids, rows=np.asarray(self._request.rows, dtype=np.float64),
+                                single=self._request.precision == "single")
         return StagePayload(GATHER, known=dict(self._known), have=tuple(sorted(self._known)))
 
     def _trimmed(self, payload: StagePayload, stage: int) -> StagePayload:
@@ -219,15 +277,26 @@ class StageRunner:
         if payload.kind != GATHER:
             return payload
         assert payload.known is not None  # our own gather payload (_own_payload) has its contributions
-        missing: set[int] = set()
+        lacking: dict[int, set[int] | None] = {}  # neighbour -> what it lacks (None: all)
         for b in self.local.neighbours:
             msg = self._inbox.get(b)
             if msg is None or msg.stage < stage:
-                return payload
-            if msg.stage == stage:
+                lacking[b] = None
+            elif msg.stage == stage:
                 has = msg.current.have if msg.current.kind == GATHER and msg.current.have is not None else ()
-                missing |= payload.known.keys() - set(has)
-        return StagePayload(GATHER, known={a: v for a, v in payload.known.items() if a in missing}, have=payload.have)
+                lacking[b] = payload.known.keys() - set(has)
+        def wanted(origin: int) -> bool:
+            return any(b in lacking and (lacking[b] is None or origin in lacking[b])  # type: ignore[operator]
+                       for b in self._served(origin))
+
+        known = {a: v for a, v in payload.known.items() if wanted(a)}
+        return StagePayload(GATHER, known=known, have=payload.have)
+
+    def _served(self, origin: int) -> Sequence[int]:
+        """The neighbours this agent brings ``origin``'s contributions to: all of them, or the plan's."""
+        if self.plan is None or origin == self.local.agent:
+            return self.local.neighbours
+        return self.plan.get(origin, {}).get(self.local.agent, ())
 
     def message(self) -> StageMessage:
         """The message to send now (to every neighbour agent): this stage's payload and, while
