@@ -108,7 +108,8 @@ class Agent:
         self.me = estimator.agent
         self.neighbours = list(estimator.neighbours)
         self.incarnation = secrets.randbits(31)
-        self.table = NeighbourTable(self.neighbours, estimator.decode_state)
+        # an estimator that takes every accepted state (two-level: absorb) gets them in arrival order
+        self.table = NeighbourTable(self.neighbours, estimator.decode_state, getattr(estimator, "absorb", None))
         self.iteration = 0
         self.phase = "handshake"
         self.resumed_from: int | None = None

@@ -35,9 +35,11 @@ def is_newer(msg: Any, last: Any) -> bool:
 class NeighbourTable:
     """Latest accepted state of each neighbour, with counters; safe across threads."""
 
-    def __init__(self, neighbours: list[int], decode: Decoder) -> None:
+    def __init__(self, neighbours: list[int], decode: Decoder,
+                 on_accept: Callable[[int, Any], None] | None = None) -> None:
         self._lock = threading.Lock()
         self._decode = decode
+        self._on_accept = on_accept
         self._latest: dict[int, Any] = {}
         self._payloads: dict[int, bytes] = {}
         self._received_at: dict[int, float] = {}
@@ -69,6 +71,8 @@ class NeighbourTable:
             self._payloads[key_id] = payload
             self._received_at[key_id] = now
             self.version += 1
+            if self._on_accept is not None:
+                self._on_accept(key_id, msg)
             if msg.stamp > 0:  # a stamp of 0 is an estimator that does not stamp its states
                 self._delays.add(key_id, time.time() - msg.stamp, now)
             return True

@@ -1,11 +1,11 @@
 """In-process execution of the ``two-level`` method (:mod:`swarmpose.gauss_newton.two_level.agent`).
 
-Synchronous hops: in each hop every agent reads the newest message each neighbour sent in the
-previous hop, advances as far as it can, and sends its message — one hop is one message latency.
-Message loss (``drop`` ∈ [0, 1)) is a message that does not arrive in that hop: its sender's
-next message (or the same one, re-sent as the runtime's heartbeat does) carries the same
-information, so loss only costs hops.  Bytes: the encoded size of a message (what the runtime's
-receivers count), once per neighbour agent, per hop in which the sender had something new.
+Synchronous hops: in each hop every agent reads the messages its neighbours sent in the previous
+hop, advances as far as it can, and sends a message if it has something new (only that) — one
+hop is one message latency.  An agent idle for ``HEARTBEAT_HOPS`` hops sends in full what its
+neighbours may still lack, as the runtime's heartbeat does.  Message loss (``drop`` ∈ [0, 1)) is a
+message that does not arrive: the heartbeat repairs it, so loss only costs hops.  Bytes: the
+encoded size of every message sent (what the runtime's receivers count), once per neighbour agent.
 """
 
 from __future__ import annotations
@@ -24,6 +24,9 @@ from swarmpose.tools.simulation.consensus import ProgressFn
 from swarmpose.tools.simulation.gauss_newton import Team
 
 MAX_HOPS = 2_000_000
+# An agent with nothing new re-sends in full what its neighbours may lack after this many hops
+# (the runtime's heartbeat: 1 s, some 30 message latencies of a busy team).
+HEARTBEAT_HOPS = 30
 
 
 def message_bytes(msg: StageMessage) -> int:
@@ -56,23 +59,27 @@ def run_stages(runners: list[StageRunner], drop: float = 0.0, seed: int = 0, max
                progress: ProgressFn | None = None) -> tuple[int, np.ndarray, int]:
     """Hop every runner to the end of its program: ``(hops, bytes sent per runner, messages)``."""
     rng = np.random.default_rng(seed)
-    by_id = {r.local.agent: r for r in runners}
     sent = np.zeros(len(runners))
-    outbox = {a: r.message() for a, r in by_id.items()}
+    outbox: dict[int, StageMessage | None] = {r.local.agent: r.message() for r in runners}
+    idle = [0] * len(runners)
     messages = hops = 0
     while hops < max_hops and not all(r.done for r in runners):
         hops += 1
         for r in runners:
             for b in r.local.neighbours:
-                if drop == 0.0 or rng.random() >= drop:
-                    r.receive(outbox[b])
+                msg = outbox[b]
+                if msg is not None and (drop == 0.0 or rng.random() >= drop):
+                    r.receive(msg)
         changed = [r.advance() for r in runners]
         if progress is not None:
             progress(f"hop {hops}: stage {min(r.stage for r in runners)}")
         for row, r in enumerate(runners):
-            outbox[r.local.agent] = r.message()
-            if changed[row]:
-                sent[row] += message_bytes(outbox[r.local.agent]) * len(r.local.neighbours)
+            idle[row] = 0 if changed[row] else idle[row] + 1
+            heartbeat = idle[row] > 0 and idle[row] % HEARTBEAT_HOPS == 0
+            msg = r.message() if changed[row] else r.message(full=True) if heartbeat else None
+            outbox[r.local.agent] = msg
+            if msg is not None:
+                sent[row] += message_bytes(msg) * len(r.local.neighbours)
                 messages += len(r.local.neighbours)
     return hops, sent, messages
 

@@ -105,8 +105,8 @@ class TwoLevelAgent:
     def advance(self) -> bool:
         return self.runner.advance()
 
-    def message(self) -> StageMessage:
-        return self.runner.message()
+    def message(self, full: bool = False) -> StageMessage:
+        return self.runner.message(full)
 
     @property
     def done(self) -> bool:

@@ -35,7 +35,9 @@ COARSE_MOST = 1280
 MODES_MOST = 80
 MODES_FRACTION = 4
 # Blocks up to this many unknowns get their coarse modes from a dense generalized eigensolver.
-DENSE_MODES_LIMIT = 500
+# (LAPACK's subset eigensolver against ARPACK's shift-invert Lanczos for 80 modes, one thread:
+# dense is faster at garage's 624-unknown blocks of 16 agents, slower at its 2490 of 4.)
+DENSE_MODES_LIMIT = 1500
 # Shift of the sparse eigensolver (eigenvalues of (N_A, H_AA) lie in [0, 1]).
 SHIFT = -1e-3
 

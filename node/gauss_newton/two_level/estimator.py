@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections import deque
 from collections.abc import Mapping
 from typing import Any
 
@@ -26,8 +27,9 @@ class TwoLevelEstimator:
     and PS, every linear system solved by two-level conjugate gradients over bulk-synchronous
     stages).  Its state message is the stage message (:mod:`.messages`); ``meas`` and ``estimate``
     are those of the block method, so the observer treats both alike.  A step hands every
-    neighbour's newest message to the stage runner and completes what it can; the transport's
-    heartbeat re-sends the latest message, which is all a lost one costs.
+    message the runtime's table accepted (:meth:`absorb`) to the stage runner and completes what it
+    can; a message carries only what is new, and the transport's heartbeat what some neighbour may
+    still lack, which is all a lost message costs.
     """
 
     def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal") -> None:
@@ -39,6 +41,8 @@ class TwoLevelEstimator:
         self.method = TwoLevelAgent(local, team, init)
         self._reported = False
         self._meas = pose_measurements(local)
+        self._arrived: deque[StageMessage] = deque()
+        self._progressed = False  # the last step completed something: the next message is a delta
 
     def decode_state(self, payload: bytes, key_id: int) -> StageMessage | Rejected:
         return decode_stage_state(payload, key_id)
@@ -46,8 +50,16 @@ class TwoLevelEstimator:
     def decode_measurements(self, payload: bytes, key_id: int) -> PoseMeasurementSet | Rejected:
         return decode_pose_measurements(payload, key_id)
 
+    def absorb(self, key_id: int, msg: StageMessage) -> None:
+        """Every state the runtime's table accepts, in arrival order (on Zenoh's thread): a message
+        the table replaces before the next step still reaches the stage runner."""
+        self._arrived.append(msg)
+
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
-        msg = self.method.message()
+        # after a step that progressed, only what is new; else (the heartbeat, the first message) in
+        # full what some neighbour may lack — a message lost to a late subscriber
+        full, self._progressed = not self._progressed, False
+        msg = self.method.message(full)
         return encode_stage_state(self.agent, inc, k, stamp, msg.stage, msg.current, msg.previous)
 
     def meas_payload(self) -> bytes:
@@ -67,9 +79,12 @@ class TwoLevelEstimator:
 
     def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
         """Whether a stage was completed or the gather in progress learnt a contribution."""
-        for msg in latest.values():
+        while self._arrived:
+            self.method.receive(self._arrived.popleft())
+        for msg in latest.values():  # a second time is harmless (and all there is without absorb)
             self.method.receive(msg)
         progressed = self.method.advance()
+        self._progressed = self._progressed or progressed
         failure = self.method.runner.failure
         if failure is not None and not self._reported:
             self._reported = True

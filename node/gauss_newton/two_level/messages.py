@@ -5,9 +5,11 @@
     state:  {"v": 1, "id", "inc", "k", "stamp", "stage": int, "cur": P, "prev": P | null}
             P = {"kind": "exchange", "ids": [pose ids], "width": w, "rows": bin(w·len(ids) values)
                  [, "dtype": "f4"]}
+              | {"kind": "exchange"}            (the sender's rows of this stage went out before)
               | {"kind": "gather", "known": [[agent id, bin(float64)], ...], "have": [agent ids]}
               | {"kind": "done"}
-            ("known": the contributions some neighbour still lacks; "have": all the sender holds)
+            ("known": the contributions the sender has not sent yet and some neighbour may lack —
+             at the heartbeat all those some neighbour may lack; "have": all the sender holds)
 
 Float arrays travel as little-endian bytes: a Gauss–Newton exchange carries 6 numbers a separator
 pose every CG iteration, and decoding lists of floats dominated the agents' time
@@ -38,6 +40,8 @@ FLOAT32 = np.dtype("<f4")
 def _pack_payload(payload: StagePayload | None) -> dict[str, Any] | None:
     if payload is None:
         return None
+    if payload.kind == EXCHANGE and payload.rows is None:
+        return {"kind": EXCHANGE}
     if payload.kind == EXCHANGE:
         rows = np.asarray(payload.rows, dtype=np.float64)
         packed = {"kind": EXCHANGE, "ids": [int(v) for v in np.asarray(payload.ids)], "width": int(rows.shape[1]),
@@ -58,6 +62,8 @@ def encode_stage_state(agent: int, inc: int, k: int, stamp: float, stage: int, c
 
 
 def _exchange(value: dict[str, Any]) -> StagePayload | Rejected:
+    if not {"ids", "width", "rows"} & value.keys():
+        return StagePayload(EXCHANGE)  # the rows went out in an earlier message
     if not {"ids", "width", "rows"} <= value.keys():
         return Rejected("schema")
     poses = ids(value["ids"])

@@ -148,11 +148,15 @@ def check_topology(team: list[int], lists: list[np.ndarray]) -> dict[int, list[i
 
 
 class StageRunner:
-    """Runs one agent's program against its neighbours' latest :class:`StageMessage`.
+    """Runs one agent's program against every message its neighbours send.
 
-    :meth:`receive` every message, then :meth:`advance`, then publish :meth:`message`.  Messages
-    that do not fit (unknown sender, wrong kind for the stage, rows that do not match their ids,
-    contributions from agents outside the team) are ignored and counted in :attr:`ignored`.
+    :meth:`receive` every message (in the order they arrived), then :meth:`advance`, then publish
+    :meth:`message`.  The runner keeps what each message brings for its current stage and the
+    next — a neighbour's rows, the contributions to a gather — so a message replaced by a newer
+    one loses nothing, and a message only carries what the sender has not sent yet (``full``:
+    everything some neighbour may still lack, for the heartbeat).  Messages that do not fit
+    (unknown sender, wrong kind for the stage, rows that do not match their ids, contributions
+    from agents outside the team) are ignored and counted in :attr:`ignored`.
     """
 
     def __init__(self, local: LocalGraph, team: list[int], separator_ids: np.ndarray,
@@ -161,8 +165,12 @@ class StageRunner:
         self.team = sorted(int(a) for a in team)
         self.separator_ids = np.asarray(separator_ids, dtype=np.int64)
         self._program = program
-        self._inbox: dict[int, StageMessage] = {}
+        self._heard: dict[int, StageMessage] = {}  # each neighbour's newest message (by stage)
+        self._early: list[tuple[int, StagePayload]] = []  # neighbours' payloads of the next stage
+        self._rows: Exchanged = {}  # the neighbours' rows of the current exchange
         self._previous: StagePayload | None = None
+        self._sent: set[int] = set()  # contributions of the current stage sent (exchange: this agent's rows)
+        self._previous_sent: set[int] = set()
         self.stage = 0
         self.ignored = 0
         self.result: object = None
@@ -171,6 +179,7 @@ class StageRunner:
         self._known: dict[int, np.ndarray] = {}
         self.plan: Plan | None = None  # None: every agent relays every contribution (flooding)
         self._start(lambda: next(self._program))
+        self._advanced = (self.stage, len(self._known))  # at the last advance (receive adds contributions)
 
     @property
     def done(self) -> bool:
@@ -187,79 +196,81 @@ class StageRunner:
             self._request, self.failure = None, f"stage {self.stage}: {type(exc).__name__}: {exc}"
         self._known = {self.local.agent: np.asarray(self._request.values, dtype=np.float64)} \
             if isinstance(self._request, Gather) else {}
+        self._rows = {}
+        early, self._early = self._early, []
+        for b, payload in early:
+            self._take(b, payload)
 
     def receive(self, msg: StageMessage) -> None:
-        """Keep the newest message of each neighbour agent (by stage)."""
-        held = self._inbox.get(msg.id)
+        """Keep what ``msg`` brings for the current stage and the next, and the newest stage heard."""
         if msg.id not in self.local.receives:
             self.ignored += 1
-        elif held is None or msg.stage >= held.stage:
-            self._inbox[msg.id] = msg
-
-    def _payload(self, neighbour: int) -> StagePayload | None:
-        msg = self._inbox.get(neighbour)
-        if msg is None:
-            return None
-        payload = msg.current if msg.stage == self.stage else msg.previous if msg.stage == self.stage + 1 else None
-        if payload is None:
-            return None
-        if payload.kind != (EXCHANGE if isinstance(self._request, Exchange) else GATHER):
-            self.ignored += 1
-            return None
-        return payload
-
-    def _exchanged(self, request: Exchange) -> Exchanged | None:
-        out: Exchanged = {}
-        for b in self.local.neighbours:
-            payload = self._payload(b)
-            if payload is None:
-                return None
-            # an exchange payload always has ids and rows (the decoder and _own_payload build it so)
-            assert payload.ids is not None and payload.rows is not None
-            width_ok = not request.same_width or payload.rows.shape[1] == request.rows.shape[1]
-            if payload.rows.shape[0] != payload.ids.size or not width_ok:
-                self.ignored += 1
-                return None
-            slots = self.local.foreign_slots(payload.ids)
-            mine = slots >= 0
-            wanted = self.local.receives[b]
-            if np.count_nonzero(mine) < wanted.size:  # it did not send every pose we need from it
-                self.ignored += 1
-                return None
-            out[b] = (slots[mine], payload.rows[mine])
-        return out
-
-    def _gathered(self, request: Gather) -> Gathered | None:
-        for b in self.local.neighbours:
-            payload = self._payload(b)
-            if payload is None:
+            return
+        held = self._heard.get(msg.id)
+        if held is None or msg.stage >= held.stage:
+            self._heard[msg.id] = msg
+        for stage, payload in ((msg.stage, msg.current), (msg.stage - 1, msg.previous)):
+            if payload is None or self._request is None:
                 continue
-            # a gather payload always has its contributions (the decoder and _own_payload build it so)
-            assert payload.known is not None
+            if stage == self.stage:
+                self._take(msg.id, payload)
+            elif stage == self.stage + 1:
+                self._early.append((msg.id, payload))
+
+    def _take(self, b: int, payload: StagePayload) -> None:
+        """Keep neighbour ``b``'s payload of the current stage, if it fits."""
+        request = self._request
+        if request is None or payload.kind == DONE:
+            return
+        if payload.kind != (EXCHANGE if isinstance(request, Exchange) else GATHER):
+            self.ignored += 1
+        elif isinstance(request, Exchange):
+            self._take_rows(b, payload, request)
+        else:
+            assert payload.known is not None  # a gather payload always has its contributions (decoder)
             for origin, values in payload.known.items():
+                size = request.size
                 if origin in self._known:
                     continue
-                size = request.size
                 if origin not in self.team or (size is not None and values.size != size(origin)):
                     self.ignored += 1
-                    continue
-                self._known[origin] = values
+                else:
+                    self._known.setdefault(origin, values)
+
+    def _take_rows(self, b: int, payload: StagePayload, request: Exchange) -> None:
+        if payload.rows is None or b in self._rows:  # rows sent before, or already held
+            return
+        assert payload.ids is not None  # the decoder gives an exchange payload's rows with their ids
+        width_ok = not request.same_width or payload.rows.shape[1] == request.rows.shape[1]
+        if payload.rows.shape[0] != payload.ids.size or not width_ok:
+            self.ignored += 1
+            return
+        slots = self.local.foreign_slots(payload.ids)
+        mine = slots >= 0
+        if np.count_nonzero(mine) < self.local.receives[b].size:  # it did not send every pose we need from it
+            self.ignored += 1
+            return
+        self._rows[b] = (slots[mine], payload.rows[mine])
+
+    def _answer(self) -> Exchanged | Gathered | None:
+        if isinstance(self._request, Exchange):
+            return dict(self._rows) if len(self._rows) == len(self.local.neighbours) else None
         if len(self._known) < len(self.team):
             return None
         return [self._known[a] for a in self.team]
 
     def advance(self) -> bool:
-        """Complete as many stages as the held messages allow; whether anything new is to be sent."""
-        before = (self.stage, len(self._known))
+        """Complete as many stages as the held payloads allow; whether anything new is to be sent."""
         while self._request is not None:  # not done
-            request = self._request
-            answer = self._exchanged(request) if isinstance(request, Exchange) else self._gathered(request)
+            answer = self._answer()
             if answer is None:
                 break
-            self._previous = self._own_payload()
+            self._previous, self._previous_sent = self._own_payload(), self._sent
+            self._sent = set()
             self.stage += 1
             self._start(functools.partial(self._program.send, answer))
-        return (self.stage, len(self._known)) != before
+        before, self._advanced = self._advanced, (self.stage, len(self._known))
+        return self._advanced != before
 
     def _own_payload(self) -> StagePayload:
         if self._request is None:
@@ -269,27 +280,43 @@ class StageRunner:
                                 single=self._request.precision == "single")
         return StagePayload(GATHER, known=dict(self._known), have=tuple(sorted(self._known)))
 
-    def _trimmed(self, payload: StagePayload, stage: int) -> StagePayload:
-        """A gather payload cut to the contributions some neighbour still lacks: one that has not
-        been heard at ``stage`` lacks all, one heard there lacks what its ``have`` does not list,
-        one heard past it lacks none.  (Re-sent at every heartbeat, the full set of a large gather
-        — E's block rows — swamped the router on garage in 16 agents.)"""
-        if payload.kind != GATHER:
-            return payload
-        assert payload.known is not None  # our own gather payload (_own_payload) has its contributions
-        lacking: dict[int, set[int] | None] = {}  # neighbour -> what it lacks (None: all)
+    def _lacking(self, stage: int, known: dict[int, np.ndarray]) -> dict[int, set[int] | None]:
+        """What each neighbour may lack of ``stage``'s pieces, as far as its newest message tells:
+        everything (None) before it reached the stage, nothing past it, at it the contributions
+        (gather) its ``have`` does not list, or its rows (exchange: None)."""
+        lacking: dict[int, set[int] | None] = {}
         for b in self.local.neighbours:
-            msg = self._inbox.get(b)
+            msg = self._heard.get(b)
             if msg is None or msg.stage < stage:
                 lacking[b] = None
             elif msg.stage == stage:
-                has = msg.current.have if msg.current.kind == GATHER and msg.current.have is not None else ()
-                lacking[b] = payload.known.keys() - set(has)
+                has = msg.current.have if msg.current.kind == GATHER and msg.current.have is not None else None
+                lacking[b] = None if has is None else known.keys() - set(has)
+        return lacking
+
+    def _trimmed(self, payload: StagePayload, stage: int, sent: set[int], full: bool) -> StagePayload:
+        """``payload`` of ``stage`` cut to what some neighbour may still lack (:meth:`_lacking`)
+        and, unless ``full``, to what has not been sent yet; the pieces it keeps join ``sent``.
+        An exchange's rows are one piece (key: this agent), a gather's contributions one each.
+        (Re-sent at every message, large gathers — E's block rows — and the previous stage's rows
+        multiplied an agent's traffic.)"""
+        if payload.kind == DONE:
+            return payload
+        me = self.local.agent
+        lacking = self._lacking(stage, payload.known or {})
+        if payload.kind == EXCHANGE:
+            keep = any(lacking.get(b, set()) is None for b in self.local.neighbours) and (full or me not in sent)
+            sent |= {me} if keep else set()
+            return payload if keep else StagePayload(EXCHANGE, single=payload.single)
+        assert payload.known is not None  # our own gather payload (_own_payload) has its contributions
+
         def wanted(origin: int) -> bool:
-            return any(b in lacking and (lacking[b] is None or origin in lacking[b])  # type: ignore[operator]
-                       for b in self._served(origin))
+            return (full or origin not in sent) and any(
+                b in lacking and (lacking[b] is None or origin in lacking[b])  # type: ignore[operator]
+                for b in self._served(origin))
 
         known = {a: v for a, v in payload.known.items() if wanted(a)}
+        sent |= known.keys()
         return StagePayload(GATHER, known=known, have=payload.have)
 
     def _served(self, origin: int) -> Sequence[int]:
@@ -298,10 +325,14 @@ class StageRunner:
             return self.local.neighbours
         return self.plan.get(origin, {}).get(self.local.agent, ())
 
-    def message(self) -> StageMessage:
+    def message(self, full: bool = False) -> StageMessage:
         """The message to send now (to every neighbour agent): this stage's payload and, while
-        some neighbour has not been heard past it, the previous stage's — gathers cut to what the
-        neighbours still lack."""
-        lagging = any(b not in self._inbox or self._inbox[b].stage < self.stage for b in self.local.neighbours)
-        previous = self._trimmed(self._previous, self.stage - 1) if lagging and self._previous is not None else None
-        return StageMessage(self.local.agent, self.stage, self._trimmed(self._own_payload(), self.stage), previous)
+        some neighbour has not been heard past it, the previous stage's — each cut to what some
+        neighbour may lack and, unless ``full`` (the heartbeat, which repairs a lost message), to
+        what no earlier message carried."""
+        previous = None
+        if self._previous is not None and any(b not in self._heard or self._heard[b].stage < self.stage
+                                              for b in self.local.neighbours):
+            previous = self._trimmed(self._previous, self.stage - 1, self._previous_sent, full)
+        current = self._trimmed(self._own_payload(), self.stage, self._sent, full)
+        return StageMessage(self.local.agent, self.stage, current, previous)
