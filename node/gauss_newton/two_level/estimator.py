@@ -19,6 +19,13 @@ from swarmpose.gauss_newton.two_level.stages import StageMessage
 from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.runtime.wire import Rejected
 
+# Messages sent once a neighbour has been heard reach it: its subscriber was declared before its
+# first publication, and the lock-step publisher is reliable and blocks rather than drops.  So a
+# state carries in full what some neighbour may lack (not only what is new) until one has gone out
+# after every neighbour was heard, and then at every FULL_HEARTBEATS-th heartbeat in a row only
+# (a router restart); other heartbeats carry only news.
+FULL_HEARTBEATS = 5
+
 
 class TwoLevelEstimator:
     """One robot-trajectory agent running the ``two-level`` method of the ``gauss-newton`` estimator.
@@ -28,8 +35,8 @@ class TwoLevelEstimator:
     stages).  Its state message is the stage message (:mod:`.messages`); ``meas`` and ``estimate``
     are those of the block method, so the observer treats both alike.  A step hands every
     message the runtime's table accepted (:meth:`absorb`) to the stage runner and completes what it
-    can; a message carries only what is new, and the transport's heartbeat what some neighbour may
-    still lack, which is all a lost message costs.
+    can; a message carries only what is new, the first after every neighbour was heard and a
+    heartbeat now and then (``FULL_HEARTBEATS``) what some neighbour may still lack.
     """
 
     def __init__(self, local: LocalGraph, team: list[int], init: str = "chordal") -> None:
@@ -43,6 +50,9 @@ class TwoLevelEstimator:
         self._meas = pose_measurements(local)
         self._arrived: deque[StageMessage] = deque()
         self._progressed = False  # the last step completed something: the next message is a delta
+        self._stepped = False  # the runtime steps once every neighbour has been heard
+        self._owe_full = True
+        self._quiet = 0  # heartbeats since the last progress
 
     def decode_state(self, payload: bytes, key_id: int) -> StageMessage | Rejected:
         return decode_stage_state(payload, key_id)
@@ -56,9 +66,10 @@ class TwoLevelEstimator:
         self._arrived.append(msg)
 
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
-        # after a step that progressed, only what is new; else (the heartbeat, the first message) in
-        # full what some neighbour may lack — a message lost to a late subscriber
-        full, self._progressed = not self._progressed, False
+        heartbeat, self._progressed = not self._progressed, False
+        self._quiet = self._quiet + 1 if heartbeat else 0
+        full = self._owe_full or (heartbeat and self._quiet % FULL_HEARTBEATS == 0)
+        self._owe_full = self._owe_full and not (full and self._stepped)
         msg = self.method.message(full)
         return encode_stage_state(self.agent, inc, k, stamp, msg.stage, msg.current, msg.previous)
 
@@ -79,6 +90,7 @@ class TwoLevelEstimator:
 
     def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
         """Whether a stage was completed or the gather in progress learnt a contribution."""
+        self._stepped = True
         while self._arrived:
             self.method.receive(self._arrived.popleft())
         for msg in latest.values():  # a second time is harmless (and all there is without absorb)
