@@ -49,6 +49,7 @@ class TwoLevelEstimator:
         self._reported = False
         self._meas = pose_measurements(local)
         self._arrived: deque[StageMessage] = deque()
+        self._absorbing = False
         self._progressed = False  # the last step completed something: the next message is a delta
         self._stepped = False  # the runtime steps once every neighbour has been heard
         self._owe_full = True
@@ -63,6 +64,7 @@ class TwoLevelEstimator:
     def absorb(self, key_id: int, msg: StageMessage) -> None:
         """Every state the runtime's table accepts, in arrival order (on Zenoh's thread): a message
         the table replaces before the next step still reaches the stage runner."""
+        self._absorbing = True
         self._arrived.append(msg)
 
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
@@ -91,10 +93,12 @@ class TwoLevelEstimator:
     def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
         """Whether a stage was completed or the gather in progress learnt a contribution."""
         self._stepped = True
-        while self._arrived:
-            self.method.receive(self._arrived.popleft())
-        for msg in latest.values():  # a second time is harmless (and all there is without absorb)
-            self.method.receive(msg)
+        if self._absorbing:
+            while self._arrived:
+                self.method.receive(self._arrived.popleft())
+        else:  # a transport without absorb: the newest messages are all there is
+            for msg in latest.values():
+                self.method.receive(msg)
         progressed = self.method.advance()
         self._progressed = self._progressed or progressed
         failure = self.method.runner.failure
