@@ -388,3 +388,26 @@ def test_contributions_of_the_wrong_length_are_ignored_and_a_broken_program_stop
     runner.receive(StageMessage(b, 0, everyone(-np.ones(2)), None))
     runner.advance()
     assert runner.done and runner.failure is not None and "negative" in runner.failure and runner.result is None
+
+
+def test_the_estimator_repeats_a_piece_only_in_full_states_until_every_neighbour_was_heard_then_rarely() -> None:
+    """A state repeats what some neighbour may lack (here the agent's own contribution to the first
+    gather: no neighbour has been heard) until one has gone out after the runtime's first step (it
+    steps once every neighbour has been heard); after that only every FULL_HEARTBEATS-th heartbeat
+    in a row does, the others carry nothing new."""
+    from swarmpose.gauss_newton.two_level.estimator import FULL_HEARTBEATS, TwoLevelEstimator
+
+    team, _ = trajectory_team(seed=5, n=40, agents=4)
+    est = TwoLevelEstimator(team.locals[1], [loc.agent for loc in team.locals])
+
+    def carries_own(k: int) -> bool:
+        msg = decode_stage_state(est.state_payload(1, k, 0.0), 1)
+        assert not isinstance(msg, Rejected) and msg.current.known is not None
+        return 1 in msg.current.known
+
+    assert carries_own(0) and carries_own(0)  # before any step: every state in full
+    est.step({})
+    assert carries_own(1)  # the first after the first step
+    beats = [carries_own(1) for _ in range(3 * FULL_HEARTBEATS)]
+    # the three states before were heartbeats too (nothing progressed): the 5th in a row is beats[1]
+    assert beats == [(n + 4) % FULL_HEARTBEATS == 0 for n in range(3 * FULL_HEARTBEATS)]

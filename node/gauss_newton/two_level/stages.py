@@ -306,7 +306,8 @@ class StageRunner:
         lacking = self._lacking(stage, payload.known or {})
         if payload.kind == EXCHANGE:
             keep = any(lacking.get(b, set()) is None for b in self.local.neighbours) and (full or me not in sent)
-            sent |= {me} if keep else set()
+            if keep:
+                sent.add(me)
             return payload if keep else StagePayload(EXCHANGE, single=payload.single)
         assert payload.known is not None  # our own gather payload (_own_payload) has its contributions
 
@@ -316,7 +317,7 @@ class StageRunner:
                 for b in self._served(origin))
 
         known = {a: v for a, v in payload.known.items() if wanted(a)}
-        sent |= known.keys()
+        sent.update(known)
         return StagePayload(GATHER, known=known, have=payload.have)
 
     def _served(self, origin: int) -> Sequence[int]:
