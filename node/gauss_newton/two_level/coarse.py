@@ -10,8 +10,8 @@ Measured on garage in 4 and 16 blocks from an error dominated by the lowest mode
 alone leaves 76–85 % of the energy after 5000 iterations (``docs/distributed.md``).
 
 ``E`` is dense, ``(Σ m_A)²`` (320–1280 unknowns); it is built for every system the team solves,
-at the system's own linearisation point: from a coarse space built at an earlier Gauss–Newton
-point, garage's second step needs 2–5 times the CG iterations (``docs/distributed.md``).
+at the system's own linearisation point (deflated CG needs the E of the H it solves; garage's
+second Gauss–Newton step then needs a fifth to a seventh of the iterations, ``docs/distributed.md``).
 """
 
 from __future__ import annotations

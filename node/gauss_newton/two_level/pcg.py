@@ -12,9 +12,8 @@ the block solve D⁻¹ as the one-level preconditioner and the coarse space Z of
   ``Zᵀr₀ = 0``, and precondition by ``Pᵀ D⁻¹``, ``Pᵀ = I − Z E⁻¹ Zᵀ H``: every search direction is
   H-orthogonal to Z, so the residuals stay orthogonal to it and CG runs on the deflated spectrum.
   The coarse space is built for every system, at its own linearisation point (P is a projection
-  only for the E of the H being solved).  Measured on garage (``docs/distributed.md``): 30 % fewer
-  iterations than the additive form with the same coarse space, and 2–5 times fewer than the
-  coarse space of the first Gauss–Newton point;
+  only for the E of the H being solved).  On garage's second Gauss–Newton step it needs a fifth
+  to a seventh of the additive form's iterations (``docs/distributed.md``);
 * ``additive``: ``M⁻¹ = D⁻¹ + Z E⁻¹ Zᵀ``, additive two-level Schwarz, its coarse space built at the
   first system of a family and kept — the method's first form, kept for comparison.
 

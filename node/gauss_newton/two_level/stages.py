@@ -6,19 +6,20 @@ An agent's program is a generator that yields one request per *stage*:
 * ``Exchange(rows)`` — send the separator rows of a vector to the neighbour agents; the answer is
   every neighbour's rows for the agent's foreign poses, ``{b: (foreign slots, rows)}``;
 * ``Gather(values)`` — contribute a few numbers; the answer is every agent's contribution, in
-  team order.  Contributions are relayed: an agent's message carries every contribution of the
-  stage it knows, so after at most diam(agent graph) hops everyone has all of them.  Messages
-  still go only to the agents that share a measurement.
+  team order.  Contributions are relayed along a plan (:func:`relay_plan`; before it is known,
+  by every agent), so after diam(agent graph) hops everyone has all of them.  Messages still go
+  only to the agents that share a measurement.
 
-One message type carries the stage number, the agent's payload for its current stage and the
-complete payload of its previous stage.  Neighbours are never more than one stage apart — every
-stage needs each neighbour's payload (exchange) or every agent's contribution (gather) of that
-stage, so nobody finishes stage s before all its neighbours have reached it — hence a receiver
-at stage s finds what it needs in the current part of a message of stage s or the previous part
-of one of stage s + 1, and keeping only the newest message of each neighbour (the runtime's
-table) loses nothing.  Lost messages only delay: the agent's latest message is re-sent (the
-runtime's heartbeat).  A finished program leaves the agent in a ``done`` stage whose message
-still carries its last payload, for the neighbours still completing it.
+One message type carries the stage number, the agent's payload for its current stage and what
+of its previous stage's a neighbour may still lack.  Neighbours are never more than one stage
+apart — every stage needs each neighbour's payload (exchange) or every agent's contribution
+(gather) of that stage, so nobody finishes stage s before all its neighbours have reached it —
+so a receiver keeps what messages bring for its stage and the next, and needs every message it
+was sent, not only the newest (the runtime hands it every accepted one).  A message carries each
+piece — the sender's rows of a stage, one contribution — once; a *full* message (the heartbeat's)
+again everything some neighbour may lack, which repairs a lost one.  A finished program leaves the
+agent in a ``done`` stage whose message still carries what its neighbours may lack of its last
+payload.
 """
 
 from __future__ import annotations
