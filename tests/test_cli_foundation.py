@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -14,6 +16,7 @@ from scipy.spatial.transform import Rotation
 
 import swarmpose
 from swarmpose.problem.scenario import load_scenario
+from swarmpose.tools.cli import COMMANDS
 from swarmpose.tools.scenarios import generators
 
 REQUIRED_KEYS = {"dimension", "n", "m", "connected", "degree", "lambda2", "lambda_max"}
@@ -244,3 +247,26 @@ def test_every_flag_has_help():
                 yield f"{' '.join(path)} {action.option_strings or action.dest}"
 
     assert list(walk(build_parser(), ["swarmpose"])) == []
+
+
+def test_a_command_imports_only_its_own_module():
+    """``swarmpose observe`` registers and imports the observe command alone: none of the other
+    command modules, no SciPy, no Matplotlib (on a saturated host the full CLI's imports took
+    longer than an observer's whole budget); ``--help`` still lists every command."""
+    program = (
+        "import contextlib, io, sys\n"
+        "from swarmpose.tools.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    try:\n"
+        "        main(['observe', '--help'])\n"
+        "    except SystemExit:\n"
+        "        pass\n"
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith('swarmpose.tools.commands.')\n"
+        "                      or m.split('.')[0] in ('scipy', 'matplotlib'))))\n"
+    )
+    loaded = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, check=True,
+                            timeout=60).stdout.split()
+    assert loaded == ["swarmpose.tools.commands.observe"]
+    listing = subprocess.run([sys.executable, "-m", "swarmpose.tools.cli", "--help"], capture_output=True, text=True,
+                             check=True, timeout=60).stdout
+    assert all(f"    {name}" in listing for name in COMMANDS)

@@ -17,25 +17,29 @@ from swarmpose.errors import SwarmposeError
 from swarmpose.runtime.arguments import Parser
 from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
 
-# Modules that each contribute subcommands, in the order shown by --help.
-COMMAND_MODULES = (
-    "swarmpose.tools.commands.scenario",
-    "swarmpose.tools.commands.info",
-    "swarmpose.router.main",
-    "swarmpose.runtime.main",
-    "swarmpose.tools.commands.observe",
-    "swarmpose.tools.commands.spawn",
-    "swarmpose.tools.commands.simulate",
-    "swarmpose.tools.commands.figures",
-    "swarmpose.tools.commands.plot",
-    "swarmpose.tools.commands.bench",
-    "swarmpose.tools.commands.deploy",
-    "swarmpose.tools.commands.solve",
-)
+# Each command and the module that registers it, in the order shown by --help.
+COMMANDS = {
+    "scenario": "swarmpose.tools.commands.scenario",
+    "info": "swarmpose.tools.commands.info",
+    "router": "swarmpose.router.main",
+    "agent": "swarmpose.runtime.main",
+    "observe": "swarmpose.tools.commands.observe",
+    "spawn": "swarmpose.tools.commands.spawn",
+    "demo": "swarmpose.tools.commands.spawn",
+    "simulate": "swarmpose.tools.commands.simulate",
+    "figures": "swarmpose.tools.commands.figures",
+    "plot": "swarmpose.tools.commands.plot",
+    "bench": "swarmpose.tools.commands.bench",
+    "deploy": "swarmpose.tools.commands.deploy",
+    "solve": "swarmpose.tools.commands.solve",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser: with ``command`` (a name of :data:`COMMANDS`) only that command's module
+    is imported and registered — what ``main`` does, so that ``swarmpose observe`` does not pay for
+    the solvers' and plotting imports (a third of the full CLI's start-up CPU; on a saturated host,
+    tens of seconds); otherwise every command (``--help``, a mistyped command)."""
     import importlib
 
     parser = Parser(
@@ -45,14 +49,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"swarmpose {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
+    modules = [COMMANDS[command]] if command in COMMANDS else COMMANDS.values()
+    for name in dict.fromkeys(modules):
         importlib.import_module(name).register(sub)
     return parser
 
 
+def _command(argv: Sequence[str]) -> str | None:
+    """The command named in ``argv``: its first argument that is not an option (the top-level
+    options, ``--help`` and ``--version``, take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit code."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(_command(argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
