@@ -9,7 +9,7 @@ consistency (19)/(20)); then every iteration takes one Euler step of (1) with in
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -69,6 +69,7 @@ class ConsensusEstimator:
         self.neighbours = problem.neighbours.tolist()
         self.handshake = True
         self.lockstep = False
+        self.on_accept: Callable[[int, Any], None] | None = None
 
     def decode_state(self, payload: bytes, key_id: int) -> State | Rejected:
         return decode_state(payload, key_id, self.problem.dimension)

@@ -109,8 +109,7 @@ class Agent:
         self.me = estimator.agent
         self.neighbours = list(estimator.neighbours)
         self.incarnation = secrets.randbits(31)
-        # an estimator that takes every accepted state (two-level: absorb) gets them in arrival order
-        self.table = NeighbourTable(self.neighbours, estimator.decode_state, getattr(estimator, "absorb", None))
+        self.table = NeighbourTable(self.neighbours, estimator.decode_state, estimator.on_accept)
         self.iteration = 0
         self.phase = "handshake"
         self.resumed_from: int | None = None

@@ -9,7 +9,7 @@ touching the transport (:mod:`swarmpose.families`).  Every state message type ha
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any, Protocol
 
 from swarmpose.runtime.wire import Rejected
@@ -24,6 +24,9 @@ class Estimator(Protocol):
     # whether the estimator runs in lock-step stages (two-level): every stage waits for the
     # neighbours' messages, so the transport must not drop them under load (Zenoh's default)
     lockstep: bool
+    # called with every state the transport accepts, in arrival order on Zenoh's thread (a stage
+    # runner must see each piece, also one the next message replaces before a step), or None
+    on_accept: Callable[[int, Any], None] | None
 
     def decode_state(self, payload: bytes, key_id: int) -> Any | Rejected:
         """Validate a neighbour's (or, when resuming, its own) state payload."""

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,7 @@ class BlockEstimator:
         self.neighbours = list(local.neighbours)
         self.handshake = False
         self.lockstep = False
+        self.on_accept: Callable[[int, Any], None] | None = None
         self._residual = float("nan")
         self._meas = pose_measurements(local)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from swarmpose.gauss_newton.messages import (
@@ -45,6 +45,7 @@ class TwoLevelEstimator:
         self.neighbours = list(local.neighbours)
         self.handshake = False
         self.lockstep = True
+        self.on_accept: Callable[[int, Any], None] | None = self.absorb
         self.method = TwoLevelAgent(local, team, init)
         self._reported = False
         self._meas = pose_measurements(local)
