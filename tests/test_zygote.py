@@ -49,6 +49,8 @@ def test_the_zygote_forks_with_one_thread_and_the_agents_open_their_own_sessions
         quick = [group.start(f"agent-{k}", ["agent", "--scenario", "missing.json"]) for k in range(1, 9)]
         assert [c.popen.wait(timeout=20) for c in quick] == [1] * 8
         assert _tasks(group.zygote.pid) == 1
+        # exited children leave the launcher's table (a soak restarts agents thousands of times)
+        assert group.zygote._children == {} and group.zygote._early_exits == {}
         zygote_pid = group.zygote.pid
     assert _gone(zygote_pid, 5.0)
 

@@ -137,8 +137,8 @@ class Zygote:
             elif "pid" in msg or "error" in msg:
                 self._forks.put(msg)
             elif "exit" in msg:
-                with self._table_lock:
-                    child = self._children.get(int(msg["exit"]))
+                with self._table_lock:  # a restarted agent is a new child: the table keeps the live ones only
+                    child = self._children.pop(int(msg["exit"]), None)
                     if child is None:
                         self._early_exits[int(msg["exit"])] = int(msg["code"])
                 if child is not None:
@@ -175,8 +175,9 @@ class Zygote:
         pid = int(answer["pid"])
         child = ForkedChild(pid, self)
         with self._table_lock:
-            self._children[pid] = child
             code = self._early_exits.pop(pid, None)
+            if code is None:
+                self._children[pid] = child
         if code is not None:
             child._exited(code)
         return child
