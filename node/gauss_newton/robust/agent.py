@@ -29,21 +29,28 @@ fixes the binary set by ``w = [r² ≤ c̄²]``.  Here every agent runs the same
 
 Leaving a stage.  Local convergence only means the team's when it was reached on the neighbours'
 current values, so only *fresh* steps count: a step whose every neighbour's latest message is of
-stage s or later and has a newer version than at the agent's previous fresh step (a neighbour
-that stepped meanwhile; its first stage-s message may still carry poses of stage s − 1, so one
-fresh step is not enough).  A fresh step is *converged* when its decrease of the local cost,
-scaled to a full step (a step of length ℓ lowers a quadratic by (2ℓ − ℓ²) of the full step's
-decrease; the runtime damps steps on old values), is at most :data:`STAGE_DECREASE` of it (the
-descent: :data:`DESCENT_DECREASE`).  An agent is *ready* in stage s after :data:`STAGE_STREAK`
-consecutive converged fresh steps (or :data:`MAX_STAGE_STEPS` fresh steps in the stage; the
-descent's :data:`MAX_DESCENT_STEPS`), when it holds every neighbour's stage-s weights and (s ≥ 1)
-its flooded value covers the whole team; a fresh step that is not converged starts the streak
-again.  It leaves s when it is ready and every neighbour's latest message is ready in s or from
-a later stage — so neighbours are never more than one stage apart, and each message also carries
-the previous stage's weights and final flooded value for a neighbour one stage behind.  Once a
-neighbour has left s (it saw this agent ready), this agent's readiness is kept: steps on that
-neighbour's stage-(s + 1) values would otherwise undo it, and the two would decide their stage-
-(s + 1) weights at estimates further apart.
+stage s or later and has a newer version than at the agent's previous fresh step (a neighbour that
+stepped meanwhile; its first stage-s message may still carry poses of stage s − 1, so one fresh step
+is not enough).  A fresh step is *converged* when its decrease of the local cost, scaled to a full
+step (a step of length ℓ lowers a quadratic by (2ℓ − ℓ²) of the full step's decrease; the runtime
+damps steps on old values), is at most :data:`STAGE_DECREASE` of it (the descent:
+:data:`DESCENT_DECREASE`).  An agent is *ready* in stage s after :data:`STAGE_STREAK` consecutive
+converged fresh steps, when it holds every neighbour's stage-s weights and (s ≥ 1) its flooded value
+covers the whole team; a fresh step that is not converged starts the streak again.  A stage whose
+decrease levels off above that tolerance (slow block convergence) still ends: after
+:data:`MAX_STAGE_STEPS` fresh steps, :data:`STAGE_STREAK` consecutive fresh steps that each lowered
+the local cost by at most :data:`CAPPED_DECREASE` of it are enough (the descent's cap is
+:data:`MAX_DESCENT_STEPS`, and after that many fresh steps any stage ends).  Not the cap alone: over
+real processes the block updates pass through transients in which an agent's decrease grows for a
+dozen steps to a large part of its local cost before it falls again, and a stage left there hands
+the next one weights (and μ₀, from the ``r²_max`` taken as stage 0 ends) of an estimate far from the
+stage's solution, so the team's GNC path, and the set it ends with, would depend on timing.  It
+leaves s when it is ready and every neighbour's latest message is ready in s or from a later stage —
+so neighbours are never more than one stage apart, and each message also carries the previous
+stage's weights and final flooded value for a neighbour one stage behind.  Once a neighbour has left
+s (it saw this agent ready), this agent's readiness is kept: steps on that neighbour's stage-(s + 1)
+values would otherwise undo it, and the two would decide their stage-(s + 1) weights at estimates
+further apart.
 
 Flooding.  A flooded value carries the number of hops h it is known to cover: an agent combines
 its value with its neighbours' and sets h ← max(h, 1 + min over neighbours of theirs), so its value
@@ -80,9 +87,12 @@ from swarmpose.pgo.robust import (
 from swarmpose.problem.local_graph import LocalGraph
 
 # A stage's block Gauss–Newton has converged locally when a step lowers the local cost by at most
-# this fraction of it; it counts as converged after MAX_STAGE_STEPS fresh steps in the stage anyway.
+# this fraction of it; after MAX_STAGE_STEPS fresh steps in the stage, a decrease of at most
+# CAPPED_DECREASE of it is enough (module docstring, "Leaving a stage"); after MAX_DESCENT_STEPS
+# fresh steps any step is.
 STAGE_DECREASE = 1e-6
 MAX_STAGE_STEPS = 20
+CAPPED_DECREASE = 1e-4
 # Converged fresh steps in a row that make an agent ready (module docstring, "Leaving a stage").
 STAGE_STREAK = 3
 # The descent's solves from chordal are run closer to convergence (their residuals decide the set).
@@ -126,7 +136,7 @@ class RobustBlockAgent:
         self._latest: dict[int, PoseState] = {}
         self._epoch = 0
         self._stage_steps = 0
-        self._streak = 0
+        self._streak = self._calm = 0
         self._counted: dict[int, int] = {}
         self._pending = False
         self.rung: int | None = None  # the re-admission rung, once the descent has ended
@@ -232,7 +242,8 @@ class RobustBlockAgent:
 
     def _count(self, report: StepReport | None, fresh: bool) -> bool:
         """Count a Gauss–Newton step towards leaving the stage; whether the agent has converged in it:
-        :data:`STAGE_STREAK` converged fresh steps in a row, or the stage's cap of fresh steps."""
+        :data:`STAGE_STREAK` converged fresh steps in a row, or past the stage's cap as many in a row
+        within :data:`CAPPED_DECREASE`, or :data:`MAX_DESCENT_STEPS` fresh steps (module docstring)."""
         if report is None or not fresh:
             return False
         self._stage_steps += 1
@@ -240,7 +251,9 @@ class RobustBlockAgent:
         length = report.length
         full = 0.0 if length <= 0.0 else (report.cost_before - report.cost_after) / (length * (2.0 - length))
         self._streak = self._streak + 1 if full <= tolerance * report.cost_before else 0
-        return self._streak >= STAGE_STREAK or self._stage_steps >= cap
+        self._calm = self._calm + 1 if full <= CAPPED_DECREASE * report.cost_before else 0
+        return (self._streak >= STAGE_STREAK or (self._stage_steps >= cap and self._calm >= STAGE_STREAK)
+                or self._stage_steps >= MAX_DESCENT_STEPS)
 
     def _neighbour_ahead(self) -> bool:
         """Some neighbour's latest message is from a later stage than this agent's."""
@@ -292,7 +305,7 @@ class RobustBlockAgent:
         """Leave the stage: the team's decision from the flooded value, then the next stage's start."""
         final, stage = self.value, self.stage
         self.previous, self.stage, self._stage_steps, self.ready, self.hops = final, stage + 1, 0, False, 0
-        self._streak = 0
+        self._streak = self._calm = 0
         self._wp = self.w.copy()
         if stage == PLAIN:
             r2 = self._residuals()
@@ -383,7 +396,7 @@ class RobustBlockAgent:
         graph = weighted_graph(self.local.graph, self.w)
         self.inner = BlockAgent(replace(self.local, graph=graph), replace(self.block_options, init="chordal"))
         self.inner.version = version
-        self._applied, self._epoch, self._stage_steps, self._streak = self.w.copy(), self.stage, 0, 0
+        self._applied, self._epoch, self._stage_steps, self._streak, self._calm = self.w.copy(), self.stage, 0, 0, 0
         for msg in self._latest.values():
             if msg.robust is not None and msg.robust.stage >= self._epoch:
                 self.inner.receive(msg)
