@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +11,9 @@ import pytest
 
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.robust import inlier_graph
-from swarmpose.tools.bench.robust import RobustBench, bench_case, bench_files, score
+from swarmpose.tools.bench.deadline import call_within
+from swarmpose.tools.bench.robust import RobustBench, bench_case, bench_files, score, table
+from swarmpose.tools.cli import main
 from swarmpose.tools.scenarios.corrupt import corrupt
 from tests.conftest import SHIPPED_DIR
 from tests.test_pgo_cost import random_graph
@@ -46,3 +50,47 @@ def test_a_case_scores_gnc_and_plain_rs_ps() -> None:
     assert row["rs+ps"]["inlier_cost_excess"] > 1.0  # the outliers bend the plain solution
     assert row["gtsam"]["recall"] == 1.0
     assert all(row[m]["cpu_s"] > 0.0 for m in ("gnc-tls", "rs+ps", "gtsam"))
+
+
+def _spin_forever(pid_file: Path) -> None:
+    pid_file.write_text(str(os.getpid()))
+    while True:
+        pass
+
+
+def test_a_late_call_is_stopped_and_its_child_reaped(tmp_path: Path) -> None:
+    pid_file = tmp_path / "pid"
+    start = time.perf_counter()
+    out = call_within(lambda: _spin_forever(pid_file), 0.5)
+    assert not out.finished and out.value is None
+    assert 0.5 <= out.seconds <= time.perf_counter() - start < 30.0 and out.cpu_s >= 0.0
+    pid = int(pid_file.read_text())
+    assert pid != os.getpid() and not Path(f"/proc/{pid}").exists()  # killed and reaped: no zombie left
+
+
+def test_a_call_in_time_returns_its_value_and_a_failure_raises() -> None:
+    out = call_within(lambda: (os.getpid(), np.arange(5) ** 2), 120.0)
+    assert out.finished and out.value[0] != os.getpid() and out.value[1].tolist() == [0, 1, 4, 9, 16]
+    assert 0.0 <= out.cpu_s and 0.0 <= out.seconds < 120.0
+    with pytest.raises(RuntimeError, match="failed in its child"):
+        call_within(lambda: 1 / 0, 120.0)
+
+
+def test_gtsam_under_a_time_limit_gives_the_in_process_rows_or_says_it_did_not_finish() -> None:
+    pytest.importorskip("gtsam")
+    graph = random_graph(np.random.default_rng(4), n=30, loops=80, d=3, rot_std=0.01, trans_std=0.02)[0]
+    inline = bench_case(graph, 0.1, 2, use_gtsam=True)["gtsam"]
+    forked = bench_case(graph, 0.1, 2, use_gtsam=True, gtsam_timeout=300.0)["gtsam"]
+    keys = ("rejected", "true_positives", "precision", "recall", "inlier_cost", "rms_m")
+    assert inline["finished"] and forked["finished"] and all(forked[k] == inline[k] for k in keys)
+    late = bench_case(graph, 0.1, 2, use_gtsam=True, gtsam_timeout=1e-6)
+    assert late["gtsam"]["finished"] is False and late["gtsam"]["timeout_s"] == 1e-6
+    assert set(late["gtsam"]) == {"finished", "timeout_s", "time_s", "cpu_s"}
+    assert "| gtsam | did not finish within 1e-06 s | — |" in table([{"file": "g", **late}])
+
+
+@pytest.mark.parametrize("value", ["0", "-1", "x"])
+def test_a_time_limit_must_be_positive(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["bench", "robust", "--gtsam-timeout", value])
+    assert exit_.value.code == 2 and "--gtsam-timeout" in capsys.readouterr().err

@@ -8,7 +8,9 @@ once) and each outlier fraction: the graph corrupted by :func:`~swarmpose.tools.
 * ``gtsam``: GTSAM's initialisation (``InitializePose3``/``lago``) + ``GncLMOptimizer`` with the TLS
   loss, the odometry factors as known inliers and the inlier threshold c̄² on each factor's error
   (the factors of :func:`~swarmpose.tools.bench.solve.gtsam_problem`, precisions 4κ and 2τ, have
-  error ½‖whitened‖² = f's term, so both decide on the same r² ≤ c̄²); rejected: weight < ½;
+  error ½‖whitened‖² = f's term, so both decide on the same r² ≤ c̄²); rejected: weight < ½; with
+  ``--gtsam-timeout S`` in a forked child given S wall seconds (:func:`~swarmpose.tools.bench.deadline.call_within`),
+  a late call stopped and its row marked ``finished: false``;
 * ``rs+ps``: the plain pipeline, the non-robust row (it rejects nothing).
 
 Scored against the side list of true outliers: precision and recall of the rejected set, f on the
@@ -34,8 +36,9 @@ from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.robust import RobustOptions, default_threshold, inlier_graph, solve_robust, trusted_measurements
 from swarmpose.problem.graph import PoseGraph
-from swarmpose.runtime.arguments import non_negative_int
+from swarmpose.runtime.arguments import non_negative_int, positive
 from swarmpose.runtime.flags import flag
+from swarmpose.tools.bench.deadline import call_within
 from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.bench.solve import gtsam_problem
 from swarmpose.tools.formats.g2o import read_g2o
@@ -74,6 +77,8 @@ class RobustBench:
                                         parse=_fractions, metavar="F,F,…")
     seed: int = flag(1, "--seed", "seed of scenario corrupt", parse=non_negative_int)
     no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
+    gtsam_timeout: float | None = flag(None, "--gtsam-timeout", "stop a GTSAM call after S wall seconds "
+                                       "(default: no limit)", parse=positive, metavar="S")
 
 
 def bench_files(options: RobustBench) -> list[Path]:
@@ -128,7 +133,23 @@ def _timed(fn: Callable[[], Any]) -> tuple[Any, float, float]:
     return out, time.perf_counter() - start, time.process_time() - cpu
 
 
-def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool) -> dict[str, Any]:
+def gtsam_row(g: PoseGraph, truth: np.ndarray, inliers: PoseGraph, optimum: tuple[np.ndarray, float],
+              timeout: float | None) -> dict[str, Any]:
+    """The ``gtsam`` row: scored as the others, ``finished: true``; or, stopped after ``timeout`` wall
+    seconds, ``{finished: false, timeout_s, time_s, cpu_s}``."""
+    c2 = default_threshold(g.dimension)
+    if timeout is None:
+        (t, R, w), seconds, cpu = _timed(lambda: gtsam_gnc(g, c2))
+    else:
+        out = call_within(lambda: gtsam_gnc(g, c2), timeout)
+        if not out.finished:
+            return {"finished": False, "timeout_s": timeout, "time_s": out.seconds, "cpu_s": out.cpu_s}
+        (t, R, w), seconds, cpu = out.value, out.seconds, out.cpu_s
+    return {**score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds), "cpu_s": cpu, "finished": True}
+
+
+def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool,
+               gtsam_timeout: float | None = None) -> dict[str, Any]:
     """One file at one outlier fraction: the three rows of the module docstring."""
     corrupted = corrupt(graph, fraction, seed)
     truth = np.array([o["edge"] for o in corrupted.outliers], dtype=np.int64)
@@ -145,8 +166,7 @@ def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool) ->
     row["rs+ps"] = {**score(np.zeros(0, dtype=np.int64), truth, inliers, optimum, plain.t, plain.R, seconds),
                     "cpu_s": cpu}
     if use_gtsam:
-        (t, R, w), seconds, cpu = _timed(lambda: gtsam_gnc(g, default_threshold(g.dimension)))
-        row["gtsam"] = {**score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds), "cpu_s": cpu}
+        row["gtsam"] = gtsam_row(g, truth, inliers, optimum, gtsam_timeout)
     return row
 
 
@@ -160,11 +180,12 @@ def bench_robust(options: RobustBench, progress: Callable[[dict[str, Any]], None
     for path in files:
         graph = read_g2o(path)
         for fraction in options.fractions:
-            row = {"file": path.name, **bench_case(graph, fraction, options.seed, use_gtsam)}
+            row = {"file": path.name, **bench_case(graph, fraction, options.seed, use_gtsam, options.gtsam_timeout)}
             rows.append(row)
             if progress is not None:
                 progress(row)
-    return {"seed": options.seed, "gtsam": use_gtsam, "fractions": list(options.fractions), "cases": rows}
+    return {"seed": options.seed, "gtsam": use_gtsam, "gtsam_timeout_s": options.gtsam_timeout,
+            "fractions": list(options.fractions), "cases": rows}
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -177,9 +198,10 @@ def table(rows: list[dict[str, Any]]) -> str:
             x = r.get(method)
             if x is None:
                 continue
-            cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", method, str(x["rejected"]),
-                     f"{x['precision']:.3f}", f"{x['recall']:.3f}", f"{x['inlier_cost_excess']:.2e}",
-                     f"{x['rms_m']:.3g}", f"{x.get('cpu_s', float('nan')):.2f}", f"{x['time_s']:.2f}",
-                     f"{r['load']:.1f}"]
+            scored = ([str(x["rejected"]), f"{x['precision']:.3f}", f"{x['recall']:.3f}",
+                       f"{x['inlier_cost_excess']:.2e}", f"{x['rms_m']:.3g}"] if x.get("finished", True)
+                      else [f"did not finish within {x['timeout_s']:g} s", "—", "—", "—", "—"])
+            cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", method, *scored,
+                     f"{x.get('cpu_s', float('nan')):.2f}", f"{x['time_s']:.2f}", f"{r['load']:.1f}"]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
