@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from swarmpose.consensus import equilibrium
 from swarmpose.consensus.equilibrium import Equilibrium, drift, is_minimally_consistent, minimal_violation
 from swarmpose.consensus.law import locals_from_graph, stack
 from swarmpose.consensus.problem import build_problem
@@ -51,6 +52,21 @@ def test_formation_matches_dense_pseudo_inverse_and_the_papers_svd(seed: int, n:
     np.testing.assert_allclose(L @ point, -delta, atol=1e-10)
 
 
+def test_the_dense_and_the_sparse_solutions_agree(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Both ways of forming −L⁺δ, on one graph either side of the cut (with repeated edges and a
+    self-loop in it, which both Laplacians treat alike)."""
+    sc = random_geometric(60, seed=4)
+    edges = np.vstack([sc.edges, sc.edges[:5], [[7, 7]]])
+    delta = np.random.default_rng(1).normal(size=(60, 3))
+    delta -= delta.mean(axis=0)
+    dense = Equilibrium(60, edges).formation(delta)
+    monkeypatch.setattr(equilibrium, "DENSE_MAX_VERTICES", 10)
+    sparse = Equilibrium(60, edges).formation(delta)
+    np.testing.assert_allclose(dense, sparse, atol=1e-10)
+    sparse_laplacian = laplacian(60, edges[:, 0], edges[:, 1]).toarray()
+    np.testing.assert_allclose(equilibrium.dense_laplacian(60, edges), sparse_laplacian)
+
+
 def test_distances_to_the_set_and_to_the_point() -> None:
     sc = random_geometric(12, seed=9)
     S = stack(locals_from_graph(sc.measurements))
@@ -79,7 +95,7 @@ def test_sparse_solve_at_n_1500() -> None:
     eq = Equilibrium(1500, sc.edges)
     y = eq.formation(delta)
     assert time.perf_counter() - start < 5.0
-    L = eq.laplacian
+    L = laplacian(1500, sc.edges[:, 0], sc.edges[:, 1])
     assert np.abs(L @ y + delta).max() < 1e-10 * np.abs(delta).max()
     assert np.abs(y.mean(axis=0)).max() < 1e-12
 

@@ -176,6 +176,17 @@ class Stream:
         raise AssertionError(f"{what} not seen within {timeout:g} s; last observation: {last}; "
                              f"observer exit code {self.popen.poll()}, output: {self.other[-5:]}")
 
+    def stop(self) -> None:
+        """SIGTERM, then SIGKILL after 5 s, by its pid (nothing once it has ended)."""
+        if self.popen.poll() is not None:
+            return
+        self.popen.terminate()
+        try:
+            self.popen.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait()
+
 
 def _inventory(lab: Lab, namespace: str) -> str:
     hosts = "".join(f'[[hosts]]\nname = "{h}"\naddress = "{lab.address[h]}"\n'
@@ -238,6 +249,10 @@ def test_team_on_three_hosts_rides_out_a_link_down(lab, tmp_path):
                   f"link up: rejoined after {joined_s:.1f} s, reconverged after {back['t'] - up_at:.1f} s")
 
             assert not group.crashed(), [c.tail(5) for c in group.crashed()]
+            # Its work done, the streaming observer stops: on a saturated host a second observer judging
+            # the same team takes CPU from the verdict's observer while it starts (a stress-mode failure,
+            # 2026-12-24: its first poll came 25.5 s after it started, and it had no report at 45 s).
+            stream.stop()
             # The plan's own observer command, from the fourth namespace, gives the verdict.
             report_path = tmp_path / "report.json"
             verdict = group.start_planned("observer", observer_command(plan, str(report_path), 30.0, TOL), observer_dir,
@@ -257,9 +272,4 @@ def test_team_on_three_hosts_rides_out_a_link_down(lab, tmp_path):
             assert set(report["messages"]["dropped_by_reason"]) <= {"replay"}, report["messages"]["dropped_by_reason"]
         finally:
             if stream is not None:
-                stream.popen.terminate()
-                try:
-                    stream.popen.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    stream.popen.kill()
-                    stream.popen.wait()
+                stream.stop()

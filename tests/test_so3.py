@@ -130,6 +130,24 @@ def test_quaternion_is_in_g2o_order():
 
 
 @PROPERTY
+@given(st.integers(0, 2**32 - 1))
+def test_to_quaternion_agrees_with_scipy_at_every_angle(seed):
+    """Against SciPy's ``Rotation`` (canonical sign), at 0, tiny, moderate and (near-)π angles."""
+    from scipy.spatial.transform import Rotation
+
+    axes = np.random.default_rng(seed).normal(size=(6, 3))
+    angles = np.array([0.0, 1e-9, 1e-4, 1.0, math.pi - 1e-7, math.pi])
+    R = so3.exp(axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None])
+    expected = Rotation.from_matrix(R).as_quat(canonical=True)
+    got = so3.to_quaternion(R)
+    for k in range(len(angles)):
+        if abs(got[k, 3]) > 1e-6:  # at qw = 0 (θ = π) q and −q are both canonical
+            assert np.allclose(got[k], expected[k], atol=1e-15)
+        else:
+            assert min(np.abs(got[k] - expected[k]).max(), np.abs(got[k] + expected[k]).max()) <= 1e-15
+
+
+@PROPERTY
 @given(st.tuples(finite, finite, finite, finite).map(np.array).filter(lambda q: np.linalg.norm(q) > 1e-2),
        st.floats(1e-3, 1e3))
 def test_quaternion_round_trip_normalises_with_canonical_sign(q, scale):

@@ -5,11 +5,14 @@ the offsets actually used) the equilibria are the set (9)/(11)::
 
     E = { −(L⊗I)⁺δ + 1⊗c : c ∈ ℝ^d }.
 
-The paper writes it through an SVD of ``L⊗I``; here ``−L⁺δ`` is computed column by column
-from the *grounded* Laplacian (vertex 0's row and column removed, which is positive
-definite for a connected graph) with one sparse LU factorisation, so it scales to
-n ≥ 1000: ``L_g y_g = −δ_g``, ``y_0 = 0``, then the mean is removed (``L⁺δ ⊥ 1``).  The
-dropped equation is implied because ``Σ_i δ_i = 0``.
+The paper writes it through an SVD of ``L⊗I``.  Here, up to :data:`DENSE_MAX_VERTICES`
+vertices, ``L⁺`` is formed once as ``(L + J)⁻¹ − J`` with ``J = 11ᵀ/n`` (``L + J`` has L's
+eigenvalues on ``1⊥`` and 1 on ``1``), and ``−L⁺δ`` is one matrix product; no SciPy is
+imported, which is most of an observer's start-up CPU for a small team.  Larger graphs use the
+*grounded* Laplacian (vertex 0's row and column removed, which is positive definite for a
+connected graph) with one sparse LU factorisation, so it scales to n ≥ 1000:
+``L_g y_g = −δ_g``, ``y_0 = 0``, then the mean is removed (``L⁺δ ⊥ 1``).  The dropped equation
+is implied because ``Σ_i δ_i = 0``.
 
 The mean is invariant under minimal consistency (why the translation-only system has an
 equilibrium *point*).  Proof: for the stacked dynamics ``ż = −(L⊗I)z − δ``,
@@ -32,16 +35,28 @@ takes plain arrays.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import numpy.typing as npt
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.problem.graph import check_connected, laplacian
 
 # ‖Σδ‖ below this fraction of Σ‖δ_i‖ counts as minimally consistent (rounding of the sums).
 CONSISTENCY_RTOL = 1e-9
+# Graphs up to this many vertices get a dense L⁺ (n² floats; a product per evaluation), larger
+# ones a sparse LU of the grounded Laplacian.
+DENSE_MAX_VERTICES = 500
+
+
+def dense_laplacian(n: int, edges: np.ndarray) -> np.ndarray:
+    """``D − W`` (n×n, dense) of the undirected ``edges``, repeated edges adding, self-loops excluded
+    (as :func:`swarmpose.problem.graph.laplacian`)."""
+    W = np.zeros((n, n))
+    np.add.at(W, (edges[:, 0], edges[:, 1]), 1.0)
+    np.add.at(W, (edges[:, 1], edges[:, 0]), 1.0)
+    return np.diag(W.sum(axis=1)) - W
 
 
 class Equilibrium:
@@ -55,8 +70,16 @@ class Equilibrium:
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         check_connected(n, edges[:, 0], edges[:, 1])
         self.n = n
-        self.laplacian = laplacian(n, edges[:, 0], edges[:, 1])
-        self._lu = splu(sp.csc_matrix(self.laplacian[1:, 1:])) if n > 1 else None
+        self._pinv: np.ndarray | None = None
+        self._lu: Any = None
+        if n <= DENSE_MAX_VERTICES:
+            J = np.full((n, n), 1.0 / n)
+            self._pinv = np.linalg.inv(dense_laplacian(n, edges) + J) - J
+        else:
+            import scipy.sparse as sp
+            from scipy.sparse.linalg import splu
+
+            self._lu = splu(sp.csc_matrix(laplacian(n, edges[:, 0], edges[:, 1])[1:, 1:]))
 
     def formation(self, delta: np.ndarray) -> np.ndarray:
         """``−(L⊗I)⁺δ`` as an (n, d) array: the zero-mean point of the set (9)/(11).
@@ -66,8 +89,10 @@ class Equilibrium:
         """
         delta = np.asarray(delta, dtype=np.float64).reshape(self.n, -1)
         b = -(delta - delta.mean(axis=0))
-        y = np.zeros_like(b)
-        if self._lu is not None:
+        if self._pinv is not None:
+            y = self._pinv @ b
+        else:
+            y = np.zeros_like(b)
             y[1:] = self._lu.solve(np.ascontiguousarray(b[1:]))
         return y - y.mean(axis=0)
 

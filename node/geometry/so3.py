@@ -190,9 +190,10 @@ def from_roll_pitch_yaw(rpy: np.ndarray) -> np.ndarray:
 
 
 def to_quaternion(R: np.ndarray) -> np.ndarray:
-    """Quaternions ``(qx, qy, qz, qw)`` with ``qw ≥ 0`` of ``(..., 3, 3)`` rotations."""
+    """Quaternions ``(qx, qy, qz, qw)`` with ``qw ≥ 0`` of ``(..., 3, 3)`` rotations (Shepperd's
+    largest-component choice, as :func:`log`; no SciPy import on an exporter's or observer's path)."""
     R = np.asarray(R, dtype=np.float64)
-    q = _batched(lambda f: _rotation_class().from_matrix(f).as_quat(), R, 2)
+    q = _quaternion(R.reshape(-1, 3, 3)).reshape(R.shape[:-2] + (4,))
     return np.where(q[..., 3:4] < 0.0, -q, q)
 
 

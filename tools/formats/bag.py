@@ -25,7 +25,6 @@ from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from mcap_ros2.writer import Writer
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.tools.formats.poses import quaternions
@@ -101,6 +100,8 @@ class TeamBag:
             self._file = self.path.open("wb")
         except OSError as exc:
             raise SwarmposeError(f"cannot write {self.path}: {exc.strerror}") from None
+        from mcap_ros2.writer import Writer  # here: an observer that records no bag never imports it
+
         self._writer = Writer(self._file)
         self._schemas = {name: self._writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
         self.counts = dict.fromkeys(TOPIC_TYPES, 0)
