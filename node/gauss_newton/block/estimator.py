@@ -17,7 +17,6 @@ from swarmpose.gauss_newton.messages import (
     pose_measurements,
 )
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON
-from swarmpose.gauss_newton.robust.agent import RobustBlockAgent, TeamRobust
 from swarmpose.problem.local_graph import LocalGraph
 from swarmpose.runtime.wire import Rejected
 
@@ -36,11 +35,9 @@ class BlockEstimator:
     iteration, which a restarted agent continues, so its neighbours keep taking its messages.
     """
 
-    def __init__(self, local: LocalGraph, options: BlockOptions = BlockOptions(),
-                 robust: TeamRobust | None = None) -> None:
+    def __init__(self, local: LocalGraph, options: BlockOptions = BlockOptions()) -> None:
         self.local = local
-        self.gn: BlockAgent | RobustBlockAgent = (BlockAgent(local, options) if robust is None
-                                                  else RobustBlockAgent(local, options, robust))
+        self.gn = BlockAgent(local, options)
         self.agent = local.agent
         self.neighbours = list(local.neighbours)
         self.handshake = False
@@ -57,16 +54,15 @@ class BlockEstimator:
 
     def state_payload(self, inc: int, k: int, stamp: float) -> bytes:
         msg = self.gn.message(None)
-        return encode_pose_state(self.agent, inc, k, stamp, msg.phase, msg.settled, msg.ids, msg.t, msg.R, msg.robust)
+        return encode_pose_state(self.agent, inc, k, stamp, msg.phase, msg.settled, msg.ids, msg.t, msg.R)
 
     def meas_payload(self) -> bytes:
         return self._meas
 
     def estimate_payload(self) -> bytes:
         t, R = self.gn.estimate()
-        robust = self.gn.decided() if isinstance(self.gn, RobustBlockAgent) else None
         return encode_pose_state(self.agent, 0, self.gn.version, 0.0, self.gn.phase, self.gn.settled,
-                                 self.local.poses, t, R, robust)
+                                 self.local.poses, t, R)
 
     def start(self, neighbour_measurements: Mapping[int, Any]) -> None:
         """Nothing to exchange: the local graph came with the agent's own data."""
@@ -76,10 +72,8 @@ class BlockEstimator:
         from a message that has all of them in the Gauss–Newton phase — its own ``estimate`` reply
         kept in its ``--state-dir`` file (:meth:`BlockAgent.restore`).  Its neighbours hold only
         its separator poses: from those, and from a state saved during the chordal start, it starts
-        again from its initial estimate and the block updates pull it back (they never raise the cost).
-        A robust agent (``--robust``) starts over: its GNC stage is not kept."""
-        if (isinstance(self.gn, BlockAgent) and own_state.phase == GAUSS_NEWTON
-                and np.array_equal(np.sort(own_state.ids), self.local.poses)):
+        again from its initial estimate and the block updates pull it back (they never raise the cost)."""
+        if own_state.phase == GAUSS_NEWTON and np.array_equal(np.sort(own_state.ids), self.local.poses):
             self.gn.restore(own_state)
 
     def step(self, latest: Mapping[int, PoseState], scale: float = 1.0) -> None:
