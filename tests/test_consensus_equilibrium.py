@@ -54,7 +54,7 @@ def test_formation_matches_dense_pseudo_inverse_and_the_papers_svd(seed: int, n:
 
 def test_the_dense_and_the_sparse_solutions_agree(monkeypatch: pytest.MonkeyPatch) -> None:
     """Both ways of forming −L⁺δ, on one graph either side of the cut (with repeated edges and a
-    self-loop in it, which both Laplacians treat alike)."""
+    self-loop in it)."""
     sc = random_geometric(60, seed=4)
     edges = np.vstack([sc.edges, sc.edges[:5], [[7, 7]]])
     delta = np.random.default_rng(1).normal(size=(60, 3))
@@ -63,8 +63,6 @@ def test_the_dense_and_the_sparse_solutions_agree(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(equilibrium, "DENSE_MAX_VERTICES", 10)
     sparse = Equilibrium(60, edges).formation(delta)
     np.testing.assert_allclose(dense, sparse, atol=1e-10)
-    sparse_laplacian = laplacian(60, edges[:, 0], edges[:, 1]).toarray()
-    np.testing.assert_allclose(equilibrium.dense_laplacian(60, edges), sparse_laplacian)
 
 
 def test_distances_to_the_set_and_to_the_point() -> None:

@@ -7,8 +7,9 @@ the offsets actually used) the equilibria are the set (9)/(11)::
 
 The paper writes it through an SVD of ``L⊗I``.  Here, up to :data:`DENSE_MAX_VERTICES`
 vertices, ``L⁺`` is formed once as ``(L + J)⁻¹ − J`` with ``J = 11ᵀ/n`` (``L + J`` has L's
-eigenvalues on ``1⊥`` and 1 on ``1``), and ``−L⁺δ`` is one matrix product; no SciPy is
-imported, which is most of an observer's start-up CPU for a small team.  Larger graphs use the
+eigenvalues on ``1⊥`` and 1 on ``1``), and ``−L⁺δ`` is one matrix product; SciPy's sparse LU
+(``scipy.sparse.linalg``) is not imported, a large part of an observer's start-up CPU for a
+small team.  Larger graphs use the
 *grounded* Laplacian (vertex 0's row and column removed, which is positive definite for a
 connected graph) with one sparse LU factorisation, so it scales to n ≥ 1000:
 ``L_g y_g = −δ_g``, ``y_0 = 0``, then the mean is removed (``L⁺δ ⊥ 1``).  The dropped equation
@@ -50,14 +51,6 @@ CONSISTENCY_RTOL = 1e-9
 DENSE_MAX_VERTICES = 500
 
 
-def dense_laplacian(n: int, edges: np.ndarray) -> np.ndarray:
-    """``D − W`` (n×n, dense) of the undirected ``edges``, repeated edges adding, self-loops excluded
-    (as :func:`swarmpose.problem.graph.laplacian`)."""
-    W = np.zeros((n, n))
-    np.add.at(W, (edges[:, 0], edges[:, 1]), 1.0)
-    np.add.at(W, (edges[:, 1], edges[:, 0]), 1.0)
-    return np.diag(W.sum(axis=1)) - W
-
 
 class Equilibrium:
     """Theorem 3 for one graph: the grounded Laplacian is factorised once, reused for every δ.
@@ -70,16 +63,16 @@ class Equilibrium:
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         check_connected(n, edges[:, 0], edges[:, 1])
         self.n = n
+        L = laplacian(n, edges[:, 0], edges[:, 1])
         self._pinv: np.ndarray | None = None
         self._lu: Any = None
         if n <= DENSE_MAX_VERTICES:
             J = np.full((n, n), 1.0 / n)
-            self._pinv = np.linalg.inv(dense_laplacian(n, edges) + J) - J
+            self._pinv = np.linalg.inv(L.toarray() + J) - J
         else:
-            import scipy.sparse as sp
             from scipy.sparse.linalg import splu
 
-            self._lu = splu(sp.csc_matrix(laplacian(n, edges[:, 0], edges[:, 1])[1:, 1:]))
+            self._lu = splu(L[1:, 1:].tocsc())
 
     def formation(self, delta: np.ndarray) -> np.ndarray:
         """``−(L⊗I)⁺δ`` as an (n, d) array: the zero-mean point of the set (9)/(11).
