@@ -1,9 +1,7 @@
-"""The steady heap of long-running processes: the trimmer gives freed pages back, at most once a period;
-with :func:`steady_heap` a block is resident when it is taken and every thread allocates from one arena."""
+"""The heap trimmer of long-running processes: it gives freed pages back, at most once a period."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import textwrap
@@ -54,59 +52,3 @@ def test_it_trims_at_most_once_a_period() -> None:
     assert not trimmer.maybe_trim(159.9)
     assert trimmer.maybe_trim(160.0)
     assert trimmer.trims == 2
-
-
-# In a fresh interpreter: 64 blocks of 64 KiB taken (and not written) before and after steady_heap,
-# the resident growth of each batch; then 4 threads allocate, and glibc's malloc_stats counts arenas.
-STEADY_PROGRAM = textwrap.dedent("""
-    import ctypes, os, sys, threading
-    from swarmpose.runtime.heap import steady_heap
-    libc = ctypes.CDLL(None)
-    libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
-    def rss():
-        return int(next(l for l in open("/proc/self/status") if l.startswith("VmRSS")).split()[1])
-    def taken_kib():
-        before = rss()
-        blocks = [libc.malloc(65536) for _ in range(64)]
-        return rss() - before
-    untouched = taken_kib()
-    options = steady_heap() if sys.argv[1] == "steady" else []
-    written = taken_kib()
-    def work():
-        for _ in range(200):
-            libc.malloc(4096)
-    threads = [threading.Thread(target=work) for _ in range(4)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    print(untouched, written, ",".join(options) or "-")
-    sys.stdout.flush()
-    libc.malloc_stats()  # per arena, on standard error
-""")
-
-
-def _run_steady(mode: str, env: dict[str, str] | None = None) -> tuple[int, int, str, int]:
-    full_env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
-    out = subprocess.run([sys.executable, "-c", STEADY_PROGRAM, mode], capture_output=True, text=True, timeout=120,
-                         check=True, env={**full_env, **(env or {})})
-    untouched, written, options = out.stdout.split()
-    return int(untouched), int(written), options, out.stderr.count("Arena ")
-
-
-def test_a_steady_heap_has_its_blocks_resident_and_one_arena() -> None:
-    """4 MiB taken: < 1 MiB of it resident before (malloc does not write), ≥ 90 % of it after; four threads
-    that allocate make more arenas by default and none with the steady heap."""
-    untouched, written, options, arenas = _run_steady("steady")
-    assert options == "arena_max,perturb"
-    assert untouched < 1024 and written >= 0.9 * 64 * 64
-    assert arenas == 1
-    _, written_default, _, arenas_default = _run_steady("default")
-    assert written_default < 1024 and arenas_default > 1
-
-
-def test_the_environment_keeps_its_own_allocator_options() -> None:
-    _, written, options, arenas = _run_steady("steady", {"MALLOC_ARENA_MAX": "4", "MALLOC_PERTURB_": "0"})
-    assert options == "-" and written < 1024 and arenas > 1
-    _, _, options, _ = _run_steady("steady", {"GLIBC_TUNABLES": "glibc.malloc.perturb=0"})
-    assert options == "arena_max"

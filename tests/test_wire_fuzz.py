@@ -235,29 +235,3 @@ def test_hostile_robust_fields_are_rejected_with_a_reason(value: object) -> None
         assert [got.sigma_t, got.sigma_r, got.threshold] == [float(v) for v in value]
     else:
         assert isinstance(decoded, wire.Rejected) and decoded.reason in wire.REASONS
-
-
-_MSGPACK_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-(2**63), 2**64 - 1) | st.floats(allow_nan=False)
-    | st.text(max_size=40) | st.binary(max_size=600),
-    lambda inner: st.lists(inner, max_size=8) | st.dictionaries(st.text(max_size=8), inner, max_size=8),
-    max_leaves=60,
-)
-
-
-@settings(max_examples=500, deadline=None)
-@given(value=_MSGPACK_VALUES)
-def test_the_reused_packer_writes_what_packb_writes(value: object) -> None:
-    assert wire.pack(value) == msgpack.packb(value)
-
-
-def test_a_failed_pack_leaves_nothing_for_the_next_message() -> None:
-    """A message that cannot be packed (an object msgpack does not know, after a packed prefix) raises,
-    and the next message is packed alone."""
-    try:
-        wire.pack({"v": 1, "x": [1.0, 2.0, object()]})
-    except TypeError:
-        pass
-    else:
-        raise AssertionError("an object() was packed")
-    assert wire.pack({"v": 1}) == msgpack.packb({"v": 1})

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import msgpack
 import numpy as np
 
 from swarmpose.consensus.robust import PairwiseTest
@@ -36,7 +37,6 @@ from swarmpose.runtime.wire import (
     envelope,
     floats,
     is_int,
-    pack,
     relative_pose,
     rotation,
     unpack,
@@ -77,7 +77,7 @@ class MeasurementSet:
 
 def encode_state(agent: int, inc: int, k: int, t: np.ndarray, x: np.ndarray, stamp: float) -> bytes:
     """Pack a state message."""
-    return pack(
+    return msgpack.packb(
         {"v": VERSION, "id": agent, "inc": inc, "k": k, "t": [float(v) for v in t], "x": [float(v) for v in x],
          "stamp": float(stamp)}
     )
@@ -132,7 +132,7 @@ def encode_measurements(
     }
     if robust is not None:
         msg["robust"] = [float(robust.sigma_t), float(robust.sigma_r), float(robust.threshold)]
-    return pack(msg)
+    return msgpack.packb(msg)
 
 
 def _robust(value: object) -> PairwiseTest | Rejected:

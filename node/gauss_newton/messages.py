@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import msgpack
 import numpy as np
 
 from swarmpose.runtime.wire import (
@@ -36,7 +37,6 @@ from swarmpose.runtime.wire import (
     floats,
     ids,
     is_int,
-    pack,
     relative_pose,
 )
 
@@ -125,7 +125,7 @@ def encode_pose_state(agent: int, inc: int, k: int, stamp: float, phase: str, se
             "w": np.asarray(robust.w, dtype=np.float64).tolist(),
             "wp": np.asarray(robust.wp, dtype=np.float64).tolist(),
         }
-    return pack(msg)
+    return msgpack.packb(msg)
 
 
 ROBUST_KEYS = {"stage", "ready", "done", "value", "hops", "previous", "wi", "wj", "w", "wp"}
@@ -196,7 +196,7 @@ def encode_pose_measurements(agent: int, dimension: int, owned: np.ndarray, neig
     """Pack a ``gauss-newton`` agent's poses and measurements."""
     meas = [{"i": int(i[k]), "j": int(j[k]), "t": [float(v) for v in t[k]], "R": [float(v) for v in R[k].ravel()],
              "kappa": float(kappa[k]), "tau": float(tau[k])} for k in range(len(i))]
-    return pack({"v": VERSION, "id": agent, "dimension": dimension, "estimator": NAME,
+    return msgpack.packb({"v": VERSION, "id": agent, "dimension": dimension, "estimator": NAME,
                           "owned": [int(v) for v in owned], "neighbours": [int(a) for a in neighbours], "meas": meas})
 
 

@@ -14,7 +14,6 @@ msgpack itself (``max_*_len``) so a hostile payload cannot make the decoder allo
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,19 +38,6 @@ class Rejected:
 
 
 REASONS = ("oversize", "msgpack", "schema", "version", "type", "shape", "nonfinite", "id_mismatch", "replay")
-
-
-_packers = threading.local()
-
-
-def pack(message: Any) -> bytes:
-    """msgpack of ``message``, as ``msgpack.packb`` writes it, with one packer a thread: ``packb`` makes a
-    packer and its 256 KiB buffer for every message, which the steady heap
-    (:func:`swarmpose.runtime.heap.steady_heap`) would write twice a message."""
-    packer = getattr(_packers, "packer", None)
-    if packer is None:
-        packer = _packers.packer = msgpack.Packer()
-    return packer.pack(message)  # a failed pack empties the buffer (msgpack ≥ 1.0, tests/test_wire_fuzz.py)
 
 
 def unpack(payload: bytes, max_array: int, max_bin: int = 0) -> Any:
@@ -172,7 +158,7 @@ def float_array(value: Any, length: int | None) -> np.ndarray | Rejected:
 
 def encode_status(status: dict[str, Any]) -> bytes:
     """Pack a status map (adds the schema version)."""
-    return pack({"v": VERSION, **status})
+    return msgpack.packb({"v": VERSION, **status})
 
 
 def decode_status(payload: bytes, key_id: int) -> dict[str, Any] | Rejected:

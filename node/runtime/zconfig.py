@@ -20,7 +20,6 @@ from typing import Any
 import zenoh
 
 from swarmpose.errors import SwarmposeError, read_text
-from swarmpose.runtime.heap import steady_heap
 from swarmpose.runtime.security import Security, team_policy
 from swarmpose.runtime.zerrors import zenoh_errors, zenoh_message
 
@@ -207,10 +206,7 @@ def _endpoints(conf: zenoh.Config, key: str) -> list[str]:
 
 def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
     """Open a session; Zenoh's error becomes a one-line :class:`SwarmposeError` saying what the session
-    was to listen on (a router) or connect to (a client).  The process's allocator is made steady
-    first (:func:`swarmpose.runtime.heap.steady_heap`), before the session starts Zenoh's threads: a
-    swarmpose process opens one session and lives with it."""
-    steady_heap()
+    was to listen on (a router) or connect to (a client)."""
     router = _get(conf, "mode") == "router"
     key, verb = ("listen/endpoints", "listen on") if router else ("connect/endpoints", "connect to")
     endpoints = ", ".join(_endpoints(conf, key)) or "(none)"

@@ -25,10 +25,11 @@ from __future__ import annotations
 
 from typing import Any
 
+import msgpack
 import numpy as np
 
 from swarmpose.gauss_newton.two_level.stages import DONE, EXCHANGE, GATHER, StageMessage, StagePayload
-from swarmpose.runtime.wire import VERSION, Rejected, check_stamp, envelope, float_array, float_bytes, ids, is_int, pack
+from swarmpose.runtime.wire import VERSION, Rejected, check_stamp, envelope, float_array, float_bytes, ids, is_int
 
 MAX_STAGE_BYTES = 1 << 26
 MAX_STAGE_ENTRIES = 1 << 20
@@ -56,7 +57,7 @@ def _pack_payload(payload: StagePayload | None) -> dict[str, Any] | None:
 def encode_stage_state(agent: int, inc: int, k: int, stamp: float, stage: int, current: StagePayload,
                        previous: StagePayload | None) -> bytes:
     """Pack a stage message."""
-    return pack({"v": VERSION, "id": agent, "inc": inc, "k": k, "stamp": float(stamp), "stage": int(stage),
+    return msgpack.packb({"v": VERSION, "id": agent, "inc": inc, "k": k, "stamp": float(stamp), "stage": int(stage),
                           "cur": _pack_payload(current), "prev": _pack_payload(previous)})
 
 
