@@ -63,7 +63,7 @@ class Equilibrium:
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         check_connected(n, edges[:, 0], edges[:, 1])
         self.n = n
-        L = laplacian(n, edges[:, 0], edges[:, 1])
+        self.laplacian = L = laplacian(n, edges[:, 0], edges[:, 1])
         self._pinv: np.ndarray | None = None
         self._lu: Any = None
         if n <= DENSE_MAX_VERTICES:

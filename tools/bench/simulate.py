@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from swarmpose.consensus.problem import build_problem
-from swarmpose.problem.graph import laplacian, laplacian_extremes
+from swarmpose.problem.graph import laplacian_extremes
 from swarmpose.runtime.arguments import positive, positive_int
 from swarmpose.runtime.flags import flag
 from swarmpose.tools.scenarios.generators import PAPER_NOISE_R_DEG, PAPER_NOISE_T, paper_ring, random_geometric
@@ -50,8 +50,7 @@ def scale(agents: int, seed: int, spread: float | None, modes: list[str], tol: f
         start = time.perf_counter()
         problem = build_problem(scenario, mode, "pairwise")
         setup = time.perf_counter() - start
-        edges = problem.stacked.edges
-        lam2, lam_max = laplacian_extremes(laplacian(problem.equilibrium.n, edges[:, 0], edges[:, 1]))
+        lam2, lam_max = laplacian_extremes(problem.equilibrium.laplacian)
         run = run_sync(problem, steps=steps, tol=tol)
         out["runs"].append({
             "mode": mode, "spread_deg": spread_mode, "converged": run.converged, "iterations": run.iterations,
