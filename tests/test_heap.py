@@ -1,7 +1,9 @@
-"""The heap trimmer of long-running processes: it gives freed pages back, at most once a period."""
+"""The heap of long-running processes: the trimmer gives freed pages back, at most once a period, and
+:func:`one_arena` makes every thread allocate from one arena."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -52,3 +54,48 @@ def test_it_trims_at_most_once_a_period() -> None:
     assert not trimmer.maybe_trim(159.9)
     assert trimmer.maybe_trim(160.0)
     assert trimmer.trims == 2
+
+
+# In a fresh interpreter: 4 threads allocate at once (each holds its blocks until all are done), with or
+# without one_arena() first; glibc's malloc_stats prints one "Arena N:" paragraph per arena.
+ARENA_PROGRAM = textwrap.dedent("""
+    import ctypes, sys, threading
+    from swarmpose.runtime.heap import one_arena
+    libc = ctypes.CDLL(None)
+    libc.malloc.restype, libc.malloc.argtypes = ctypes.c_void_p, [ctypes.c_size_t]
+    set_here = one_arena() if sys.argv[1] == "one" else False
+    barrier = threading.Barrier(4)
+    def work():
+        barrier.wait()
+        blocks = [libc.malloc(4096) for _ in range(500)]
+        barrier.wait()
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    print(set_here)
+    sys.stdout.flush()
+    libc.malloc_stats()
+""")
+
+
+def _arenas(mode: str, env: dict[str, str] | None = None) -> tuple[bool, int]:
+    """(whether one_arena set the limit, how many arenas malloc_stats counted)."""
+    clean = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_") and k != "GLIBC_TUNABLES"}
+    out = subprocess.run([sys.executable, "-c", ARENA_PROGRAM, mode], capture_output=True, text=True, timeout=120,
+                         check=True, env={**clean, **(env or {})})
+    return out.stdout.split() == ["True"], out.stderr.count("Arena ")
+
+
+def test_one_arena_serves_every_thread() -> None:
+    """Four threads allocating together make glibc open arenas of their own; after one_arena() they share one."""
+    set_by_default, arenas_by_default = _arenas("default")
+    assert not set_by_default and arenas_by_default > 1
+    assert _arenas("one") == (True, 1)
+
+
+@pytest.mark.parametrize("env", [{"MALLOC_ARENA_MAX": "4"}, {"GLIBC_TUNABLES": "glibc.malloc.arena_max=4"}])
+def test_the_environment_keeps_its_own_arena_limit(env: dict[str, str]) -> None:
+    set_here, arenas = _arenas("one", env)
+    assert not set_here and 1 < arenas <= 4

@@ -55,7 +55,8 @@ def test_a_leaked_process_is_found_by_its_pid_and_by_its_marker(leaked):
     proc, namespace = leaked
     started = [Started("agent-3", proc.pid, _until_cmdline(proc.pid), 0.0)]
     by_pid = leftovers(started, [])
-    assert [(r["pid"], r["name"]) for r in by_pid] == [(proc.pid, "agent-3")] and by_pid[0]["state"] in "RS"
+    # alive: running, sleeping, or in disk sleep (a just-started interpreter still reading its imports)
+    assert [(r["pid"], r["name"]) for r in by_pid] == [(proc.pid, "agent-3")] and by_pid[0]["state"] in "RSD"
     assert namespace in by_pid[0]["cmdline"]
     by_marker = leftovers([], [["--namespace", namespace]])
     assert [(r["pid"], r["name"]) for r in by_marker] == [(proc.pid, None)]

@@ -1,4 +1,4 @@
-"""Give the heap memory a long-running process has freed back to the system, every half minute.
+"""Keep a long-running process's heap at what it holds: freed memory back every half minute, one arena.
 
 glibc's ``malloc`` keeps what is freed for reuse: the top of each arena is returned only past a
 threshold, and free pages inside an arena never.  A Zenoh process allocates and frees transport
@@ -8,28 +8,56 @@ memory it no longer uses, which a soak cannot tell from a leak (docs/runtime.md,
 under chaos").  ``malloc_trim(0)`` hands the free pages of every arena back (``madvise``), keeping
 the memory in use; router, agents and observer call it through :class:`HeapTrimmer` from the loops
 they already run.  Where the C library has no ``malloc_trim`` (musl, macOS) it does nothing.
+
+Trimming cannot give back free bytes scattered between blocks in use, and glibc gives each thread
+that contends for the allocator an arena of its own (up to 8 per core), each fragmenting apart.
+:func:`one_arena`, called before a process's Zenoh session starts its threads, makes every thread
+allocate from one arena (``M_ARENA_MAX`` = 1), so free bytes one thread left are reused by the next
+(measured in a router under chaos: docs/runtime.md, "Reliability: soak under chaos").
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import os
 import time
 from collections.abc import Callable
 
 TRIM_PERIOD_S = 30.0
+# mallopt(3)'s parameter number for the arena limit (glibc's malloc.h), and how the environment sets it.
+M_ARENA_MAX = -8
+ARENA_MAX_VARIABLE, ARENA_MAX_TUNABLE = "MALLOC_ARENA_MAX", "glibc.malloc.arena_max="
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c"))
+    except (OSError, TypeError):
+        return None
 
 
 def _malloc_trim() -> Callable[[int], int] | None:
     """glibc's ``malloc_trim``, or None where the C library has none."""
-    name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(name)
-        trim = libc.malloc_trim
-    except (OSError, AttributeError, TypeError):
+    trim = getattr(_libc(), "malloc_trim", None)
+    if trim is None:
         return None
     trim.argtypes, trim.restype = [ctypes.c_size_t], ctypes.c_int
     return trim
+
+
+def one_arena() -> bool:
+    """Make every thread of this process allocate from one malloc arena (see the module's docstring);
+    call it before the threads that allocate most start.  Left as the environment says when it sets
+    the limit itself (``MALLOC_ARENA_MAX``, or ``glibc.malloc.arena_max`` in ``GLIBC_TUNABLES``).
+    True when it set the limit; False there, and where the C library has no ``mallopt`` (musl, macOS)."""
+    if ARENA_MAX_VARIABLE in os.environ or ARENA_MAX_TUNABLE in os.environ.get("GLIBC_TUNABLES", ""):
+        return False
+    mallopt = getattr(_libc(), "mallopt", None)
+    if mallopt is None:
+        return False
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
+    return bool(mallopt(M_ARENA_MAX, 1) == 1)
 
 
 class HeapTrimmer:

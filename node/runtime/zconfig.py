@@ -20,11 +20,19 @@ from typing import Any
 import zenoh
 
 from swarmpose.errors import SwarmposeError, read_text
+from swarmpose.runtime.heap import one_arena
 from swarmpose.runtime.security import Security, team_policy
 from swarmpose.runtime.zerrors import zenoh_errors, zenoh_message
 
 DEFAULT_LEASE_MS = 1000
 DEFAULT_CONNECT_TIMEOUT_MS = 10000
+# A link's transmission batch.  Zenoh's default (64 KiB) suits bulk data; a swarmpose state is a few
+# hundred bytes, and each of a link's 16 queue slots can hold a batch that later bursts write deeper
+# into, so a router's resident memory creeps for minutes towards 1 MiB a link.  16 KiB still batches
+# dozens of states; larger messages are fragmented.  A link uses the smaller of its two ends' sizes.
+BATCH = "transport/link/tx/batch_size"
+ZENOH_BATCH_BYTES = 65535
+TX_BATCH_BYTES = 16384
 
 TLS = "transport/link/tls"
 USRPWD = "transport/auth/usrpwd"
@@ -88,6 +96,8 @@ def _common(conf: zenoh.Config, lease_ms: int) -> None:
     _insert(conf, "scouting/delay", 0)
     _insert(conf, "transport/link/tx/lease", lease_ms)
     _insert(conf, "transport/link/tx/keep_alive", 4)
+    if _get(conf, BATCH) == ZENOH_BATCH_BYTES:  # a --config file's own batch size is kept
+        _insert(conf, BATCH, TX_BATCH_BYTES)
 
 
 def _security(conf: zenoh.Config, security: Security, router: bool) -> None:
@@ -206,7 +216,10 @@ def _endpoints(conf: zenoh.Config, key: str) -> list[str]:
 
 def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
     """Open a session; Zenoh's error becomes a one-line :class:`SwarmposeError` saying what the session
-    was to listen on (a router) or connect to (a client)."""
+    was to listen on (a router) or connect to (a client).  Every thread of the process allocates from
+    one malloc arena from then on (:func:`swarmpose.runtime.heap.one_arena`), set before the session
+    starts Zenoh's threads: a swarmpose process opens one session and lives with it."""
+    one_arena()
     router = _get(conf, "mode") == "router"
     key, verb = ("listen/endpoints", "listen on") if router else ("connect/endpoints", "connect to")
     endpoints = ", ".join(_endpoints(conf, key)) or "(none)"
