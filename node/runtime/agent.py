@@ -46,7 +46,8 @@ from swarmpose.runtime.security import Security
 from swarmpose.runtime.telemetry import Telemetry
 
 HANDSHAKE_RETRY_S = 0.25
-# An agent with no news republishes its state this often (late joiners, observers).
+# An agent with no news republishes its state at least this often (late joiners, observers), and
+# sooner when its own steps are faster (:func:`republish_after`).
 HEARTBEAT_S = 0.2
 # A lock-step estimator's messages are delivered reliably (the publisher blocks, it never drops),
 # so its heartbeat only covers neighbours that subscribed late; its messages can be megabytes.
@@ -76,6 +77,21 @@ def delay_damping(latest: dict[int, Any], interval_s: float, now: float) -> floa
     age = now - min(s.stamp for s in latest.values())
     fresh = FRESH_INTERVALS * interval_s
     return 1.0 if age <= fresh else fresh / age
+
+
+def republish_after(interval_s: float) -> float:
+    """Seconds without a publication after which an agent republishes its latest state (fresh stamp):
+    ``FRESH_INTERVALS`` of its own smoothed step intervals, at most :data:`HEARTBEAT_S`.
+
+    An agent steps only when a neighbour sent something new, and publishes only when it steps, so a
+    lost message is news that never comes: with every message lost with probability ½ (``--loss``)
+    each step reaches about one neighbour, so the chain of steps died out and the team waited for
+    the next heartbeat (a 5-agent ring stepped at 11-12 Hz against 65 Hz without loss).  Republishing once
+    the silence is as long as the age at which the delay damping calls a value stale replaces a lost
+    state before it gets stale.  In a team whose news comes every step nothing changes: an agent's
+    intervals are the gaps between its neighbours' news, so it republishes only after two of them.
+    """
+    return min(HEARTBEAT_S, FRESH_INTERVALS * interval_s)
 
 
 @dataclass
@@ -322,15 +338,16 @@ class Agent:
 
         Re-applying the same neighbour values would only replay the last step's information
         (and burn CPU that a 2-core team needs for delivering messages), so a tick without
-        news is skipped; the state is then republished at ``HEARTBEAT_S`` (``LOCKSTEP_HEARTBEAT_S``)
-        for late joiners.
+        news is skipped; the state is then republished after :func:`republish_after` (a lock-step
+        estimator's at ``LOCKSTEP_HEARTBEAT_S``), for lost messages and late joiners.
         """
         opts = self.options
         # What start-up built (modules, the estimator's constants) lives as long as the process: out of
         # the collector's generations, so its full collections do not walk it again and again.
         gc.freeze()
         heap = HeapTrimmer()
-        heartbeat = LOCKSTEP_HEARTBEAT_S if self.estimator.lockstep else HEARTBEAT_S
+        lockstep = self.estimator.lockstep
+        heartbeat = LOCKSTEP_HEARTBEAT_S if lockstep else HEARTBEAT_S
         clock = _LoopClock(time.monotonic(), 1.0 / opts.rate_hz if opts.rate_hz > 0 else IDLE_WAIT_S)
         controller = RateController(opts.rate_hz) if opts.adaptive_rate and opts.rate_hz > 0 else None
         period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
@@ -341,7 +358,7 @@ class Agent:
                 break
             stepped = self._step_if_news(clock, publish, telemetry)
             now = time.monotonic()
-            if now - clock.last_publish >= heartbeat:
+            if now - clock.last_publish >= (heartbeat if lockstep else republish_after(clock.interval)):
                 publish()
                 clock.last_publish = now
             heap.maybe_trim(now)
