@@ -85,11 +85,11 @@ def republish_after(interval_s: float) -> float:
 
     An agent steps only when a neighbour sent something new, and publishes only when it steps, so a
     lost message is news that never comes: with every message lost with probability ½ (``--loss``)
-    each step reaches about one neighbour, so the chain of steps died out and the team waited for
-    the next heartbeat (a 5-agent ring stepped at 11-12 Hz against 65 Hz without loss).  Republishing once
-    the silence is as long as the age at which the delay damping calls a value stale replaces a lost
-    state before it gets stale.  In a team whose news comes every step nothing changes: an agent's
-    intervals are the gaps between its neighbours' news, so it republishes only after two of them.
+    each step reaches about one neighbour, so the chain of steps dies out and the team waits for the
+    next heartbeat (docs/runtime.md has the rates).  Republishing once the silence is as long as the
+    age at which the delay damping calls a value stale replaces a lost state before it gets stale.
+    In a team whose news comes every step nothing changes: an agent's intervals are the gaps between
+    its neighbours' news, so it republishes only after two of them.
     """
     return min(HEARTBEAT_S, FRESH_INTERVALS * interval_s)
 
@@ -347,7 +347,6 @@ class Agent:
         gc.freeze()
         heap = HeapTrimmer()
         lockstep = self.estimator.lockstep
-        heartbeat = LOCKSTEP_HEARTBEAT_S if lockstep else HEARTBEAT_S
         clock = _LoopClock(time.monotonic(), 1.0 / opts.rate_hz if opts.rate_hz > 0 else IDLE_WAIT_S)
         controller = RateController(opts.rate_hz) if opts.adaptive_rate and opts.rate_hz > 0 else None
         period = 1.0 / opts.rate_hz if opts.rate_hz > 0 else 0.0
@@ -358,7 +357,8 @@ class Agent:
                 break
             stepped = self._step_if_news(clock, publish, telemetry)
             now = time.monotonic()
-            if now - clock.last_publish >= (heartbeat if lockstep else republish_after(clock.interval)):
+            republish = LOCKSTEP_HEARTBEAT_S if lockstep else republish_after(clock.interval)
+            if now - clock.last_publish >= republish:
                 publish()
                 clock.last_publish = now
             heap.maybe_trim(now)
