@@ -15,6 +15,11 @@ class SwarmposeError(Exception):
     """Base class of every error swarmpose reports to its user."""
 
 
+class UsageError(SwarmposeError):
+    """Flags that parse but do not go together (another estimator family's flag or value): the CLI's
+    usage error, one line, exit code 2, like argparse's own."""
+
+
 class InputError(SwarmposeError):
     """Malformed input file; the message names the file and, where known, the line."""
 

@@ -8,11 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from swarmpose.pgo.pipeline import solve
 from swarmpose.pgo.robust import inlier_graph
 from swarmpose.tools.bench.deadline import call_within
-from swarmpose.tools.bench.robust import RobustBench, bench_case, bench_files, score, table
+from swarmpose.tools.bench.robust import RobustBench, bench_case, bench_files, in_gauge_of, score, table
 from swarmpose.tools.cli import main
 from swarmpose.tools.scenarios.corrupt import corrupt
 from tests.conftest import SHIPPED_DIR
@@ -94,3 +97,32 @@ def test_a_time_limit_must_be_positive(value: str, capsys: pytest.CaptureFixture
     with pytest.raises(SystemExit) as exit_:
         main(["bench", "robust", "--gtsam-timeout", value])
     assert exit_.value.code == 2 and "--gtsam-timeout" in capsys.readouterr().err
+
+
+def test_a_team_row_rejects_the_centralized_set_and_is_scored_in_the_optimums_gauge() -> None:
+    graph = random_graph(np.random.default_rng(4), n=30, loops=80, d=3, rot_std=0.01, trans_std=0.02)[0]
+    row = bench_case(graph, 0.1, 2, use_gtsam=False, agents=(3,))
+    team, central = row["team-3"], row["gnc-tls"]
+    assert team["done"] and team["same_as_centralized"] and team["rejected"] == central["rejected"] == 8
+    assert (team["precision"], team["recall"]) == (1.0, 1.0) and team["rounds"] > 0 and team["cpu_s"] > 0.0
+    assert abs(team["inlier_cost_excess"]) < 1e-6 and team["rms_m"] < 1e-4
+    assert "| team-3 (" in table([{"file": "g", **row}]) and "; the gnc-tls set) |" in table([{"file": "g", **row}])
+
+
+@given(st.integers(0, 2**32 - 1))
+@settings(max_examples=50, deadline=None)
+def test_moving_into_a_gauge_undoes_any_rigid_motion(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    R = Rotation.random(20, random_state=rng).as_matrix()
+    t = rng.normal(size=(20, 3))
+    turn, shift = Rotation.random(random_state=rng).as_matrix(), rng.normal(size=3) * 10
+    moved_t, moved_R = t @ turn.T + shift, turn @ R  # the same poses in another gauge
+    back_t, back_R = in_gauge_of(moved_t, moved_R, t, R)
+    assert np.allclose(back_t, t, atol=1e-9) and np.allclose(back_R, R, atol=1e-12)
+
+
+@pytest.mark.parametrize("value", ["1", "4,x", ""])
+def test_team_sizes_are_at_least_two(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(["bench", "robust", "--agents", value])
+    assert exit_.value.code == 2 and "--agents" in capsys.readouterr().err

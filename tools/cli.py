@@ -3,7 +3,8 @@
 Each command module exposes ``register(subparsers)``, which adds its parser(s) and sets
 ``func`` to a callable taking the parsed namespace and returning the exit code.
 Errors derived from :class:`SwarmposeError` are printed as one line, exit code 1; a bad flag or
-value is argparse's usage error, one line too, exit code 2 (:mod:`swarmpose.tools.verdicts`).
+value is argparse's usage error, one line too, exit code 2 (:mod:`swarmpose.tools.verdicts`), and so is a
+:class:`~swarmpose.errors.UsageError` (flags that parse but do not go together).
 """
 
 from __future__ import annotations
@@ -13,9 +14,9 @@ import sys
 from collections.abc import Sequence
 
 from swarmpose import __version__
-from swarmpose.errors import SwarmposeError
+from swarmpose.errors import SwarmposeError, UsageError
 from swarmpose.runtime.arguments import Parser
-from swarmpose.tools.verdicts import EXIT_CODES_EPILOG
+from swarmpose.tools.verdicts import EXIT_CODES_EPILOG, EXIT_USAGE
 
 # Each command and the module that registers it, in the order shown by --help.
 COMMANDS = {
@@ -71,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         return int(args.func(args) or 0)
+    except UsageError as exc:
+        print(f"swarmpose {args.command}: error: {exc} (see swarmpose {args.command} --help)", file=sys.stderr)
+        return EXIT_USAGE
     except SwarmposeError as exc:
         print(f"swarmpose {args.command}: error: {exc}", file=sys.stderr)
         return 1

@@ -1,8 +1,9 @@
 """A team's verdict as an exit code, and the result every team-running function returns.
 
 The codes are the contract of every command (README, "Exit codes"): 0 converged, 1 an error (a
-one-line message), 2 a usage error (argparse: a bad flag or value), 3 timeout (or not converged
-within the budget), 4 inconsistent measurements / diverging.
+one-line message), 2 a usage error (argparse: a bad flag or value; or flags that do not go together,
+:class:`~swarmpose.errors.UsageError`), 3 timeout (or not converged within the budget), 4 inconsistent
+measurements / diverging.
 """
 
 from __future__ import annotations

@@ -4,10 +4,17 @@ From the gathered measurements (each agent serves those whose first pose it owns
 counts once) the observer rebuilds the pose graph and solves it with RS+PS; the team is judged
 by the relative gap ``(f(team) − f*)/f*`` of the SE-Sync cost.  Both methods serve every own
 pose on the ``estimate`` queryable, which is where the observer reads them.
+
+A robust team (``--robust``, :mod:`swarmpose.gauss_newton.robust.agent`) adds to each estimate the
+weights of the measurements its agent decides.  Until every agent says its GNC is done the gap is
+infinite; then f* is the RS+PS optimum of the team's own weighted graph (its rejected measurements
+at weight ≈ 0), the team is judged by its weighted cost against it, and the report lists the
+rejected measurements.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,9 +22,11 @@ import numpy as np
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.messages import PoseMeasurementSet, PoseState, decode_pose_state
+from swarmpose.gauss_newton.robust.ledger import ranks
 from swarmpose.geometry.rotation import project
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.pipeline import solve
+from swarmpose.pgo.robust import GNC_TLS, REJECT_BELOW, weighted_graph
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.wire import Rejected
@@ -53,6 +62,8 @@ class GaussNewtonJudge:
         self.f_star = float(self.optimum.cost.total)
         self.scenario = scenario
         self.cost: float | None = None
+        self.weights: np.ndarray | None = None
+        self._rows = {key: k for k, key in enumerate(ranks(self.graph.i, self.graph.j))}
 
     def decode_estimate(self, payload: bytes, agent: int) -> PoseState | Rejected:
         return decode_pose_state(payload, agent, self.graph.dimension)
@@ -68,10 +79,36 @@ class GaussNewtonJudge:
         t, R = self._poses(estimates)
         return t, project(R)
 
+    def team_weights(self, estimates: Mapping[int, PoseState]) -> np.ndarray | None:
+        """Every measurement's weight from the robust fields of the agents' estimates (the decider's),
+        or None when some estimate has none."""
+        w = np.full(self.graph.m, np.nan)
+        for a in self.agents:
+            fields = estimates[a].robust
+            if fields is None:
+                return None
+            rows = [self._rows.get(key, -1) for key in ranks(fields.wi, fields.wj)]
+            keep = np.array(rows, dtype=np.int64) >= 0
+            w[np.array(rows, dtype=np.int64)[keep]] = fields.w[keep]
+        return w
+
     def evaluate(self, estimates: Mapping[int, PoseState]) -> tuple[float, dict[int, float], float]:
-        """(relative cost gap to the centralized optimum, {}, team cost)."""
+        """(relative cost gap to the centralized optimum, {}, team cost); a robust team: infinite
+        until every agent is done, then of the weighted cost (module docstring)."""
         t, R = self.poses(estimates)
-        self.cost = float(sesync_cost(self.graph, t, R).total)
+        w = self.team_weights(estimates)
+        if w is None:
+            self.cost = float(sesync_cost(self.graph, t, R).total)
+            return (self.cost - self.f_star) / max(self.f_star, 1e-300), {}, self.cost
+        done = all(estimates[a].robust.done for a in self.agents)  # type: ignore[union-attr]
+        if not done or np.isnan(w).any():
+            self.cost = None
+            return math.inf, {}, math.nan
+        if self.weights is None or not np.array_equal(w, self.weights):
+            self.weights = w
+            self.optimum = solve(weighted_graph(self.graph, w), method="rs+ps")
+            self.f_star = float(self.optimum.sesync.total)
+        self.cost = float(sesync_cost(weighted_graph(self.graph, w), t, R).total)
         return (self.cost - self.f_star) / max(self.f_star, 1e-300), {}, self.cost
 
     def truth(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
@@ -98,5 +135,14 @@ class GaussNewtonJudge:
         return f"centralized optimum f* = {self.f_star:.10g} (RS+PS); judged by the relative cost gap; tol {tol:g}"
 
     def extra_report(self, estimates: Mapping[int, PoseState]) -> dict[str, Any]:
-        return {"cost": self.cost, "cost_centralized": self.f_star,
-                "relative_gap": None if self.cost is None else (self.cost - self.f_star) / self.f_star}
+        out: dict[str, Any] = {"cost": self.cost, "cost_centralized": self.f_star,
+                               "relative_gap": None if self.cost is None else (self.cost - self.f_star) / self.f_star}
+        w = self.team_weights(estimates)
+        if w is not None:
+            rejected = np.flatnonzero(w < REJECT_BELOW[GNC_TLS])
+            out["rejected"] = [{"from": int(self.graph.i[k]), "to": int(self.graph.j[k]), "weight": float(w[k])}
+                               for k in rejected]
+            out["weights"] = [None if np.isnan(v) else float(v) for v in w]
+            out["robust"] = {"done": all(estimates[a].robust.done for a in self.agents),  # type: ignore[union-attr]
+                             "stage": min(estimates[a].robust.stage for a in self.agents)}  # type: ignore[union-attr]
+        return out

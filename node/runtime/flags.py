@@ -52,9 +52,15 @@ def _parse_type(field: dataclasses.Field[Any]) -> Any:
 
 def add_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: type,
               defaults: dict[str, Any] | None = None) -> None:
-    """Add the flags of ``cls``'s fields to ``parser`` (``defaults`` override the dataclass defaults)."""
+    """Add the flags of ``cls``'s fields to ``parser`` (``defaults`` override the dataclass defaults).
+
+    A flag the parser already has from another options class (two estimator families' ``--robust``)
+    is declared once: the same field name, its choices the union of both (each family refuses the
+    values that are not its own when it builds its options), its help both helps."""
     groups: dict[str, argparse._ArgumentGroup] = {}
     for field, spec in _flags(cls):
+        if _merged(parser, field, spec):
+            continue
         target = parser
         if spec.group is not None:
             target = groups.setdefault(spec.group, parser.add_argument_group(spec.group))
@@ -64,6 +70,25 @@ def add_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, cls: ty
             continue
         target.add_argument(spec.name, dest=field.name, default=default, type=spec.parse or _parse_type(field),
                             choices=spec.choices, metavar=spec.metavar, help=spec.help)
+
+
+def _merged(parser: argparse.ArgumentParser | argparse._ArgumentGroup, field: dataclasses.Field[Any],
+            spec: Flag) -> bool:
+    """Merge ``spec`` into the parser's flag of the same name, if it has one (see :func:`add_flags`)."""
+    existing = parser._option_string_actions.get(spec.name)
+    if existing is None:
+        return False
+    if existing.dest != field.name:
+        raise ValueError(f"{spec.name} is declared for two different fields: {existing.dest} and {field.name}")
+    if existing.choices is not None and spec.choices is not None:
+        existing.choices = [*existing.choices, *(c for c in spec.choices if c not in existing.choices)]
+    existing.help = f"{existing.help}; {spec.help}"
+    return True
+
+
+def flag_fields(cls: type) -> list[tuple[dataclasses.Field[Any], Flag]]:
+    """The fields of ``cls`` that have a flag, each with its :class:`Flag`."""
+    return _flags(cls)
 
 
 def from_namespace(cls: type[T], args: argparse.Namespace, **extra: Any) -> T:

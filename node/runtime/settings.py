@@ -12,12 +12,13 @@ import argparse
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+from swarmpose.errors import UsageError
 from swarmpose.families import FAMILIES, family
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.agent import Agent, RuntimeOptions
 from swarmpose.runtime.arguments import fraction_below_one, positive
 from swarmpose.runtime.faults import Delay, Pause, ReceiveFaults
-from swarmpose.runtime.flags import add_flags, flag, from_namespace, to_argv
+from swarmpose.runtime.flags import add_flags, flag, flag_fields, from_namespace, to_argv
 from swarmpose.runtime.lease import AUTO as AUTO_LEASE
 from swarmpose.runtime.lease import lease_flag, resolve_lease_ms
 from swarmpose.runtime.pacing import AUTO, AUTO_CAP_HZ, rate_flag
@@ -94,7 +95,9 @@ class AgentSettings:
 
     @staticmethod
     def from_namespace(args: argparse.Namespace) -> AgentSettings:
-        """The settings of parsed :meth:`add_arguments` flags."""
+        """The settings of parsed :meth:`add_arguments` flags; another family's flag or value is a
+        :class:`~swarmpose.errors.UsageError`."""
+        _refuse_other_families(args)
         options = from_namespace(family(args.estimator).options, args)
         return from_namespace(AgentSettings, args, faults=from_namespace(FaultSettings, args), family_options=options)
 
@@ -114,6 +117,23 @@ class AgentSettings:
             faults=ReceiveFaults(f.loss, Delay.parse(f.delay) if f.delay else Delay(), seed),
             pause=Pause.parse(f.pause_after) if f.pause_after else None, telemetry_dir=f.telemetry,
             resume=not f.no_resume, state_dir=f.state_dir, security=security)
+
+
+def _refuse_other_families(args: argparse.Namespace) -> None:
+    """Refuse what only another estimator family takes: a flag shared by two families (merged by
+    :func:`~swarmpose.runtime.flags.add_flags`, e.g. ``--robust``) with a choice that is not the chosen
+    family's, or a flag of another family set away from its default."""
+    chosen = args.estimator
+    own = {f.name: spec for f, spec in flag_fields(family(chosen).options)}
+    for dest, spec in own.items():
+        value = getattr(args, dest, None)
+        if spec.choices is not None and value is not None and value not in spec.choices:
+            raise UsageError(f"{spec.name} {value} is not the {chosen} estimator's (it takes "
+                             f"{', '.join(spec.choices)})")
+    for name in FAMILIES:
+        for other, spec in flag_fields(family(name).options):
+            if other.name not in own and getattr(args, other.name, other.default) != other.default:
+                raise UsageError(f"{spec.name} is the {name} estimator's flag, not the {chosen} estimator's")
 
 
 def make_agent(data: AgentData, settings: AgentSettings = AgentSettings(), **connection: Any) -> Agent:

@@ -11,11 +11,18 @@ once) and each outlier fraction: the graph corrupted by :func:`~swarmpose.tools.
   error ½‖whitened‖² = f's term, so both decide on the same r² ≤ c̄²); rejected: weight < ½; with
   ``--gtsam-timeout S`` in a forked child given S wall seconds (:func:`~swarmpose.tools.bench.deadline.call_within`),
   a late call stopped and its row marked ``finished: false``;
-* ``rs+ps``: the plain pipeline, the non-robust row (it rejects nothing).
+* ``rs+ps``: the plain pipeline, the non-robust row (it rejects nothing);
+* ``team-K`` (``--agents K,…``): the distributed GNC-TLS of the gauss-newton block method
+  (:mod:`swarmpose.gauss_newton.robust.agent`), odometry trusted, the poses split into K contiguous
+  trajectories, run by the simulator's ``gauss-seidel`` schedule — which is what a team of agent
+  processes runs, bit for bit (the agent module's "Rounds") — with ``same_as_centralized``: its
+  rejected set is ``gnc-tls``'s exactly.  The block method leaves the gauge free, so a team's
+  estimate is first moved rigidly to put its pose 0 on the reference's (:func:`in_gauge_of`).
 
 Scored against the side list of true outliers: precision and recall of the rejected set, f on the
 true inliers at the estimate against the optimum of the inlier graph (RS+PS on the graph without the
-true outliers), the RMS position error to that optimum (same gauge, no alignment) and wall time.
+true outliers), the RMS position error to that optimum (same gauge, no alignment; a team's: below)
+and wall time.
 """
 
 from __future__ import annotations
@@ -31,10 +38,20 @@ from typing import Any
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
+from swarmpose.gauss_newton.block.agent import SOR_RELAXATION, BlockOptions
+from swarmpose.gauss_newton.robust.agent import TeamRobust
 from swarmpose.geometry import so2
 from swarmpose.pgo.cost import sesync_cost
 from swarmpose.pgo.pipeline import solve
-from swarmpose.pgo.robust import RobustOptions, default_threshold, inlier_graph, solve_robust, trusted_measurements
+from swarmpose.pgo.robust import (
+    GNC_TLS,
+    REJECT_BELOW,
+    RobustOptions,
+    default_threshold,
+    inlier_graph,
+    solve_robust,
+    trusted_measurements,
+)
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.runtime.arguments import non_negative_int, positive
 from swarmpose.runtime.flags import flag
@@ -43,9 +60,13 @@ from swarmpose.tools.bench.measures import DEFAULT_DATASETS_DIR
 from swarmpose.tools.bench.solve import gtsam_problem
 from swarmpose.tools.formats.g2o import read_g2o
 from swarmpose.tools.scenarios.corrupt import corrupt
+from swarmpose.tools.simulation.gauss_newton import simulate, team_from_graph
+from swarmpose.tools.simulation.robust import team_weights
 
 SHIPPED_DIR = Path(__file__).resolve().parents[2] / "tests" / "data"
 FRACTIONS = (0.0, 0.05, 0.1, 0.2)
+# Rounds a team may take before its row says it is not done.
+TEAM_MAX_ROUNDS = 100_000
 
 
 def _fractions(text: str) -> tuple[float, ...]:
@@ -65,6 +86,19 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(x for x in text.split(",") if x)
 
 
+def _team_sizes(text: str) -> tuple[int, ...]:
+    """A comma-separated list of team sizes ≥ 2."""
+    import argparse
+
+    try:
+        values = tuple(int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected team sizes like 4,8, got {text!r}") from None
+    if not all(v >= 2 for v in values):
+        raise argparse.ArgumentTypeError(f"team sizes must be ≥ 2, got {text}")
+    return values
+
+
 @dataclass(frozen=True)
 class RobustBench:
     """``bench robust``: the folders, the files, the outlier fractions, the seed, GTSAM or not."""
@@ -79,6 +113,8 @@ class RobustBench:
     no_gtsam: bool = flag(False, "--no-gtsam", "skip GTSAM even when installed", switch=True)
     gtsam_timeout: float | None = flag(None, "--gtsam-timeout", "stop a GTSAM call after S wall seconds "
                                        "(default: no limit)", parse=positive, metavar="S")
+    agents: tuple[int, ...] = flag((), "--agents", "also the distributed GNC-TLS on K-agent splits, each K "
+                                   "(comma-separated; default none)", parse=_team_sizes, metavar="K,K,…")
 
 
 def bench_files(options: RobustBench) -> list[Path]:
@@ -148,9 +184,37 @@ def gtsam_row(g: PoseGraph, truth: np.ndarray, inliers: PoseGraph, optimum: tupl
     return {**score(np.flatnonzero(w < 0.5), truth, inliers, optimum, t, R, seconds), "cpu_s": cpu, "finished": True}
 
 
+def in_gauge_of(t: np.ndarray, R: np.ndarray, reference_t: np.ndarray,
+                reference_R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Poses ``(t, R)`` moved by the rigid motion that takes pose 0 ``(t[0], R[0])`` onto the reference's."""
+    turn = reference_R[0] @ R[0].T
+    return (t - t[0]) @ turn.T + reference_t[0], turn @ R
+
+
+def team_row(g: PoseGraph, agents: int, truth: np.ndarray, inliers: PoseGraph, optimum: tuple[np.ndarray, float],
+             optimum_R: np.ndarray, central: np.ndarray) -> dict[str, Any]:
+    """The ``team-K`` row (module docstring): scored as the others (in the gauge of the optimum, whose
+    rotations are ``optimum_R``), with the rounds, whether the team's GNC is done, and whether it
+    rejected the centralized set ``central``."""
+    if agents > g.n:
+        raise SwarmposeError(f"--agents {agents}: the graph has only {g.n} poses")
+    owner = (np.arange(g.n) * agents // g.n).astype(np.int64)
+    t0 = g.initial_t if g.initial_t is not None else np.zeros((g.n, g.dimension))
+    R0 = g.initial_R if g.initial_R is not None else np.tile(np.eye(g.dimension), (g.n, 1, 1))
+    team = team_from_graph(g, owner, t0, R0)
+    robust = TeamRobust(RobustOptions(trust_odometry=True), agents)
+    run, seconds, cpu = _timed(lambda: simulate(team, options=BlockOptions(relaxation=SOR_RELAXATION),
+                                                max_rounds=TEAM_MAX_ROUNDS, robust=robust))
+    assert run.robust_agents is not None
+    rejected = np.flatnonzero(team_weights(g, run.robust_agents) < REJECT_BELOW[GNC_TLS])
+    t, R = in_gauge_of(run.t, run.R, optimum[0], optimum_R)
+    return {**score(rejected, truth, inliers, optimum, t, R, seconds), "cpu_s": cpu, "agents": agents,
+            "rounds": run.rounds, "done": run.converged, "same_as_centralized": bool(np.array_equal(rejected, central))}
+
+
 def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool,
-               gtsam_timeout: float | None = None) -> dict[str, Any]:
-    """One file at one outlier fraction: the three rows of the module docstring."""
+               gtsam_timeout: float | None = None, agents: tuple[int, ...] = ()) -> dict[str, Any]:
+    """One file at one outlier fraction: the rows of the module docstring."""
     corrupted = corrupt(graph, fraction, seed)
     truth = np.array([o["edge"] for o in corrupted.outliers], dtype=np.int64)
     g = corrupted.graph
@@ -167,6 +231,8 @@ def bench_case(graph: PoseGraph, fraction: float, seed: int, use_gtsam: bool,
                     "cpu_s": cpu}
     if use_gtsam:
         row["gtsam"] = gtsam_row(g, truth, inliers, optimum, gtsam_timeout)
+    for k in agents:
+        row[f"team-{k}"] = team_row(g, k, truth, inliers, optimum, clean.R, fit.rejected)
     return row
 
 
@@ -180,12 +246,13 @@ def bench_robust(options: RobustBench, progress: Callable[[dict[str, Any]], None
     for path in files:
         graph = read_g2o(path)
         for fraction in options.fractions:
-            row = {"file": path.name, **bench_case(graph, fraction, options.seed, use_gtsam, options.gtsam_timeout)}
+            row = {"file": path.name, **bench_case(graph, fraction, options.seed, use_gtsam, options.gtsam_timeout,
+                                                   options.agents)}
             rows.append(row)
             if progress is not None:
                 progress(row)
     return {"seed": options.seed, "gtsam": use_gtsam, "gtsam_timeout_s": options.gtsam_timeout,
-            "fractions": list(options.fractions), "cases": rows}
+            "fractions": list(options.fractions), "agents": list(options.agents), "cases": rows}
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -194,14 +261,18 @@ def table(rows: list[dict[str, Any]]) -> str:
                "wall s", "load")
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     for r in rows:
-        for method in ("gnc-tls", "gtsam", "rs+ps"):
+        teams = sorted((m for m in r if m.startswith("team-")), key=lambda m: int(m.split("-")[1]))
+        for method in ("gnc-tls", "gtsam", "rs+ps", *teams):
             x = r.get(method)
             if x is None:
                 continue
             scored = ([str(x["rejected"]), f"{x['precision']:.3f}", f"{x['recall']:.3f}",
                        f"{x['inlier_cost_excess']:.2e}", f"{x['rms_m']:.3g}"] if x.get("finished", True)
                       else [f"did not finish within {x['timeout_s']:g} s", "—", "—", "—", "—"])
-            cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", method, *scored,
+            label = method if "rounds" not in x else (
+                f"{method} ({x['rounds']} rounds{'' if x['done'] else ', not done'}; "
+                f"{'the' if x['same_as_centralized'] else 'not the'} gnc-tls set)")
+            cells = [r["file"], f"{r['fraction']:.0%} ({r['outliers']})", label, *scored,
                      f"{x.get('cpu_s', float('nan')):.2f}", f"{x['time_s']:.2f}", f"{r['load']:.1f}"]
             lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

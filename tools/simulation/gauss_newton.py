@@ -166,6 +166,17 @@ def _outbox(agent: TeamAgent, sent: np.ndarray, row: int) -> list[tuple[int, Pos
     return out
 
 
+def _check_run(schedule: str, max_rounds: int, robust: bool) -> None:
+    """Refuse an unknown schedule, no rounds, or Jacobi rounds for a robust team (its agents take
+    Gauss–Seidel rounds: :mod:`swarmpose.gauss_newton.robust.agent`, "Rounds")."""
+    if schedule not in SCHEDULES:
+        raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
+    if max_rounds < 1:
+        raise SwarmposeError(f"max rounds must be ≥ 1, got {max_rounds}")
+    if robust and schedule == "jacobi":
+        raise SwarmposeError("--robust gnc-tls runs in Gauss–Seidel rounds: --gn-schedule gauss-seidel or async")
+
+
 def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions = BlockOptions(),
              max_rounds: int = MAX_ROUNDS, target: float | None = None, gap: float = GAP_TOLERANCE,
              async_options: AsyncOptions = AsyncOptions(), progress: ProgressFn | None = None,
@@ -175,10 +186,7 @@ def simulate(team: Team, schedule: str = "gauss-seidel", options: BlockOptions =
     ``max_rounds`` rounds.  ``options`` are every agent's
     (:class:`swarmpose.gauss_newton.block.agent.BlockOptions`: ω, order); with ``robust`` the agents
     are :class:`~swarmpose.gauss_newton.robust.agent.RobustBlockAgent` (settled: the team's GNC is done)."""
-    if schedule not in SCHEDULES:
-        raise SwarmposeError(f"unknown schedule {schedule!r}; expected one of {', '.join(SCHEDULES)}")
-    if max_rounds < 1:
-        raise SwarmposeError(f"max rounds must be ≥ 1, got {max_rounds}")
+    _check_run(schedule, max_rounds, robust is not None)
     async_options.check()
     start = time.perf_counter()
     agents: list[TeamAgent] = ([BlockAgent(local, options) for local in team.locals] if robust is None

@@ -17,15 +17,47 @@ fixes the binary set by ``w = [r² ≤ c̄²]``.  Here every agent runs the same
   for the others from their messages, and runs block Gauss–Newton on the reweighted local graph.
   Whether its decided weights are all 0 or 1 and unchanged is spread by min-consensus (AND).  If
   the whole team's were, the GNC path has ended and the next stages use ``μ = ∞``
-  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide:
-  the run is *done* and the agents keep stepping with those weights.  Otherwise μ ← 1.4μ.
+  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide.
+  Otherwise μ ← 1.4μ.
+* re-admission, the centralized maximum-consensus ladder (:func:`~swarmpose.pgo.robust.solve_robust`,
+  ``READMIT_FACTORS``) in two stages a rung: *trial* — each decider puts its rejected measurements
+  with ``r² ≤ a·c̄²`` back at weight 1 and the team re-solves; whether none came back is flooded (AND);
+  then, if some did, *check* — whether every measurement of the new set the agent decides has
+  ``r² ≤ c̄²`` at the re-solved estimate is flooded (AND).  The whole set passes: it is kept, next
+  rung; a member fails: every decider goes back to the set before the rung, and the run is *done*
+  (the agents keep stepping with those weights); after the last rung, done.
 
-Leaving a stage.  An agent is *ready* in stage s when its last Gauss–Newton step lowered its local
-cost by at most :data:`STAGE_DECREASE` of it (or it took :data:`MAX_STAGE_STEPS` steps in the stage),
-it holds every neighbour's stage-s weights, and (s ≥ 1) its flooded value covers the whole team.
-It leaves s when it is ready and every neighbour's latest message is ready in s or from a later
-stage — so neighbours are never more than one stage apart, and each message also carries the
-previous stage's weights and final flooded value for a neighbour one stage behind.
+Leaving a stage.  Local convergence only means the team's when it was reached on the neighbours'
+current values, so only *fresh* steps count: a step whose every neighbour's latest message is of
+stage s or later and has a newer version than at the agent's previous fresh step (a neighbour that
+stepped meanwhile; its first stage-s message may still carry poses of stage s − 1, so one fresh step
+is not enough).  A fresh step is *converged* when its decrease of the local cost, scaled to a full
+step (a step of length ℓ lowers a quadratic by (2ℓ − ℓ²) of the full step's decrease), is at most
+:data:`STAGE_DECREASE` of it (the descent: :data:`DESCENT_DECREASE`).  An agent is *ready* in stage s
+after :data:`STAGE_STREAK` consecutive converged fresh steps, when it holds every neighbour's stage-s
+weights and (s ≥ 1) its flooded value covers the whole team; a fresh step that is not converged
+starts the streak again.  A stage whose decrease levels off above that tolerance (slow block
+convergence) still ends: after :data:`MAX_STAGE_STEPS` fresh steps, :data:`STAGE_STREAK` consecutive
+fresh steps that each lowered the local cost by at most :data:`CAPPED_DECREASE` of it are enough (the
+descent's cap is :data:`MAX_DESCENT_STEPS`, and after that many fresh steps any stage ends).  Not the
+cap alone: block updates pass through transients in which an agent's decrease grows for a dozen
+steps before it falls again, and a stage left there hands the next one weights (and μ₀) of an
+estimate far from the stage's solution.  It leaves s when it is ready and every neighbour's latest
+message is ready in s or from a later stage — so neighbours are never more than one stage apart,
+and each message also carries the previous stage's weights and final flooded value for a neighbour
+one stage behind.  Once a neighbour has left s (it saw this agent ready), this agent's readiness is
+kept: steps on that neighbour's stage-(s + 1) values would otherwise undo it.
+
+Rounds.  The agents step in Gauss–Seidel rounds in id order, the order of the simulator's
+``gauss-seidel`` schedule: every :meth:`~RobustBlockAgent.step` is one round (also one in which the
+inner agent may not step, after a chordal restart while it waits for a neighbour's first message),
+a message's version ``k`` is its sender's round, and round r + 1 may be taken (:meth:`may_step`) once
+every lower-id neighbour has sent round r + 1 and every higher-id one round r.  A lower-id neighbour
+cannot go beyond r + 1, nor a higher-id one beyond r, before this agent has taken r + 1, so the
+values every round uses are determined: over agent processes the whole run — stage ends, weights,
+the set the team ends with — is the simulator's, bit for bit, however late messages arrive, whatever
+the machine's load.  The stage rules above can then depend on convergence tests freely: no timing
+enters them.  The price is waiting: neighbours never step at once (agents that share no measurement may).
 
 Flooding.  A flooded value carries the number of hops h it is known to cover: an agent combines
 its value with its neighbours' and sets h ← max(h, 1 + min over neighbours of theirs), so its value
@@ -42,6 +74,7 @@ import numpy as np
 
 from swarmpose.errors import SwarmposeError
 from swarmpose.gauss_newton.block.agent import AgentStep, BlockAgent, BlockOptions
+from swarmpose.gauss_newton.block.step import StepReport
 from swarmpose.gauss_newton.messages import PoseState, RobustFields
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON
 from swarmpose.gauss_newton.robust.ledger import Ledger
@@ -50,6 +83,7 @@ from swarmpose.pgo.robust import (
     MAX_DESCENT,
     MAX_OUTER,
     MU_STEP,
+    READMIT_FACTORS,
     RobustOptions,
     default_threshold,
     initial_mu,
@@ -60,9 +94,14 @@ from swarmpose.pgo.robust import (
 from swarmpose.problem.local_graph import LocalGraph
 
 # A stage's block Gauss–Newton has converged locally when a step lowers the local cost by at most
-# this fraction of it; it counts as converged after MAX_STAGE_STEPS steps in the stage anyway.
+# this fraction of it; after MAX_STAGE_STEPS fresh steps in the stage, a decrease of at most
+# CAPPED_DECREASE of it is enough (module docstring, "Leaving a stage"); after MAX_DESCENT_STEPS
+# fresh steps any step is.
 STAGE_DECREASE = 1e-6
 MAX_STAGE_STEPS = 20
+CAPPED_DECREASE = 1e-4
+# Converged fresh steps in a row that make an agent ready (module docstring, "Leaving a stage").
+STAGE_STREAK = 3
 # The descent's solves from chordal are run closer to convergence (their residuals decide the set).
 DESCENT_DECREASE = 1e-8
 MAX_DESCENT_STEPS = 1000
@@ -104,7 +143,13 @@ class RobustBlockAgent:
         self._latest: dict[int, PoseState] = {}
         self._epoch = 0
         self._stage_steps = 0
+        self._streak = self._calm = 0
+        self._counted: dict[int, int] = {}
         self._pending = False
+        self.round = 0
+        self.rung: int | None = None  # the re-admission rung, once the descent has ended
+        self.checking = False
+        self._kept = self.w.copy()
 
     @property
     def agent(self) -> int:
@@ -123,10 +168,22 @@ class RobustBlockAgent:
 
     @property
     def version(self) -> int:
-        return self.inner.version
+        """The round: what this agent's messages carry as their version ``k`` (module docstring)."""
+        return self.round
+
+    @property
+    def settled(self) -> bool:
+        return self.inner.settled
 
     def may_step(self) -> bool:
-        return self.inner.may_step()
+        """Whether round r + 1 may be taken: every lower-id neighbour's latest message is of round
+        r + 1 (or later) and every higher-id one's of round r (module docstring, "Rounds")."""
+        r = self.round
+        for b in self.local.neighbours:
+            msg = self._latest.get(b)
+            if msg is None or msg.k < (r + 1 if b < self.agent else r):
+                return False
+        return True
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         return self.inner.estimate()
@@ -157,7 +214,7 @@ class RobustBlockAgent:
         those with ``for_agent``, or all of them)."""
         rows = self.ledger.separators if for_agent is None else self.ledger.sent[for_agent]
         msg = self.inner.message(for_agent)
-        return PoseState(id=msg.id, k=msg.k, phase=msg.phase, settled=msg.settled, ids=msg.ids, t=msg.t, R=msg.R,
+        return PoseState(id=msg.id, k=self.round, phase=msg.phase, settled=msg.settled, ids=msg.ids, t=msg.t, R=msg.R,
                          robust=self.fields(rows))
 
     def decided(self) -> RobustFields:
@@ -165,9 +222,10 @@ class RobustBlockAgent:
         return self.fields(np.flatnonzero(self.ledger.mine))
 
     def step(self, scale: float = 1.0) -> AgentStep:
-        """Take the neighbours' weights, one inner step on the weighted graph, flood, and advance
-        the stage when the agent and its neighbours are ready (module docstring).  The step's
-        ``settled`` is: the run is done and this step converged locally."""
+        """One round (call it when :meth:`may_step`): take the neighbours' weights, one inner step on
+        the weighted graph, flood, and advance the stage when the agent and its neighbours are ready
+        (module docstring).  The step's ``settled`` is: the run is done and this step converged locally."""
+        self.round += 1
         self._take_weights()
         if not np.array_equal(self.w, self._applied):
             if self.inner.phase == GAUSS_NEWTON and self._epoch < self.stage:
@@ -177,21 +235,47 @@ class RobustBlockAgent:
                 self._restart()
         if not self.inner.may_step():
             return AgentStep(self.inner.phase, False, None, None, self.inner.phase)
+        fresh = self._fresh()
         done = self.inner.step(scale)
-        report = done.report
-        converged = False
-        if report is not None:
-            self._stage_steps += 1
-            tolerance, cap = (DESCENT_DECREASE, MAX_DESCENT_STEPS) if self.descent else (STAGE_DECREASE,
-                                                                                          MAX_STAGE_STEPS)
-            converged = (report.cost_before - report.cost_after <= tolerance * report.cost_before
-                         or self._stage_steps >= cap)
+        converged = self._count(done.report, fresh)
         if self.stage >= FLOOD and not self.done:
             self._flood()
-        self.ready = converged and not self._pending and (self.stage == PLAIN or self.hops >= self.diameter)
+        if not (self.ready and self._neighbour_ahead()):
+            self.ready = converged and not self._pending and (self.stage == PLAIN or self.hops >= self.diameter)
         if self.ready and not self.done and self._neighbours_ready():
             self._advance()
-        return AgentStep(done.phase, self.done and converged, done.change, report, done.now)
+        return AgentStep(done.phase, self.done and converged, done.change, done.report, done.now)
+
+    def _fresh(self) -> bool:
+        """Whether every neighbour's latest message is of this stage or later and newer than at the
+        previous fresh step (module docstring); if so, those versions are the ones counted."""
+        latest = {b: self._latest.get(b) for b in self.local.neighbours}
+        for b, msg in latest.items():
+            if (msg is None or msg.robust is None or msg.robust.stage < self.stage
+                    or msg.k <= self._counted.get(b, -1)):
+                return False
+        self._counted = {b: msg.k for b, msg in latest.items() if msg is not None}
+        return True
+
+    def _count(self, report: StepReport | None, fresh: bool) -> bool:
+        """Count a Gauss–Newton step towards leaving the stage; whether the agent has converged in it:
+        :data:`STAGE_STREAK` converged fresh steps in a row, or past the stage's cap as many in a row
+        within :data:`CAPPED_DECREASE`, or :data:`MAX_DESCENT_STEPS` fresh steps (module docstring)."""
+        if report is None or not fresh:
+            return False
+        self._stage_steps += 1
+        tolerance, cap = (DESCENT_DECREASE, MAX_DESCENT_STEPS) if self.descent else (STAGE_DECREASE, MAX_STAGE_STEPS)
+        length = report.length
+        full = 0.0 if length <= 0.0 else (report.cost_before - report.cost_after) / (length * (2.0 - length))
+        self._streak = self._streak + 1 if full <= tolerance * report.cost_before else 0
+        self._calm = self._calm + 1 if full <= CAPPED_DECREASE * report.cost_before else 0
+        return (self._streak >= STAGE_STREAK or (self._stage_steps >= cap and self._calm >= STAGE_STREAK)
+                or self._stage_steps >= MAX_DESCENT_STEPS)
+
+    def _neighbour_ahead(self) -> bool:
+        """Some neighbour's latest message is from a later stage than this agent's."""
+        return any(heard.stage > self.stage for b in self.local.neighbours
+                   if (heard := self._heard.get(b)) is not None)
 
     def _take_weights(self) -> None:
         """Copy the neighbours' decisions of this stage (the previous-stage list of one ahead)."""
@@ -238,11 +322,15 @@ class RobustBlockAgent:
         """Leave the stage: the team's decision from the flooded value, then the next stage's start."""
         final, stage = self.value, self.stage
         self.previous, self.stage, self._stage_steps, self.ready, self.hops = final, stage + 1, 0, False, 0
+        self._streak = self._calm = 0
         self._wp = self.w.copy()
         if stage == PLAIN:
             r2 = self._residuals()
             free = self.ledger.mine & ~self.ledger.trusted
             self.value = float(r2[free].max()) if free.any() else 0.0
+            return
+        if self.rung is not None:
+            self._readmission(final)
             return
         if stage == FLOOD:
             if final <= self.c2:
@@ -250,7 +338,8 @@ class RobustBlockAgent:
                 return
             self.mu = initial_mu(GNC_TLS, final, self.c2)
         elif self.descent and (final >= 1.0 or self.updates >= MAX_OUTER + MAX_DESCENT):
-            self.done = True
+            self.rung = 0
+            self._trial()
             return
         elif not self.descent and (final >= 1.0 or self.updates >= MAX_OUTER):
             self.descent = True
@@ -264,6 +353,44 @@ class RobustBlockAgent:
         self._update_weights()
         if self.descent and self._restarts:
             self._restart()
+
+    def _trial(self) -> None:
+        """A re-admission rung's first stage: the rejected measurements this agent decides with
+        ``r² ≤ a·c̄²`` (a = ``READMIT_FACTORS[rung]``) back at weight 1; flooded (min): none came back."""
+        assert self.rung is not None
+        r2 = self._residuals()
+        self._kept = self.w.copy()
+        back = self.ledger.mine & ~self.ledger.trusted & (self.w == 0.0) & (r2 <= READMIT_FACTORS[self.rung] * self.c2)
+        self.w[back] = 1.0
+        self.checking = False
+        self.value = 0.0 if back.any() else 1.0
+
+    def _check(self) -> None:
+        """A rung's second stage, at the estimate re-solved with the trial set: flooded (min), every
+        measurement of the set this agent decides has ``r² ≤ c̄²``."""
+        r2 = self._residuals()
+        kept = self.ledger.mine & ~self.ledger.trusted & (self.w == 1.0)
+        self.checking = True
+        self.value = 1.0 if bool(np.all(r2[kept] <= self.c2)) else 0.0
+
+    def _readmission(self, final: float) -> None:
+        """The team's decision at the end of a re-admission stage (module docstring): nothing came back
+        or the whole trial set passed — the next rung (after the last: done); something came back —
+        check it; a member failed — the set before the rung, done."""
+        if final < 1.0 and not self.checking:
+            self._check()
+            return
+        if final < 1.0:
+            mine = self.ledger.mine
+            self.w[mine] = self._kept[mine]
+            self.done = True
+            return
+        assert self.rung is not None
+        self.rung += 1
+        if self.rung == len(READMIT_FACTORS):
+            self.done = True
+            return
+        self._trial()
 
     def _update_weights(self) -> None:
         """The weights this agent decides for the new stage, and its flag: binary and unchanged."""
@@ -280,13 +407,11 @@ class RobustBlockAgent:
     def _restart(self) -> None:
         """Start the block method afresh on the weighted local graph: distributed chordal, then
         Gauss–Newton (the centralized descent's solve from chordal, not a warm start whose estimate
-        an outlier may have bent).  The version goes on (receivers keep the newest); the poses of
+        an outlier may have bent).  The rounds go on (receivers keep the newest); the poses of
         neighbours already in this stage are fed again, older ones are ignored from now on."""
-        version = self.inner.version
         graph = weighted_graph(self.local.graph, self.w)
         self.inner = BlockAgent(replace(self.local, graph=graph), replace(self.block_options, init="chordal"))
-        self.inner.version = version
-        self._applied, self._epoch, self._stage_steps = self.w.copy(), self.stage, 0
+        self._applied, self._epoch, self._stage_steps, self._streak, self._calm = self.w.copy(), self.stage, 0, 0, 0
         for msg in self._latest.values():
             if msg.robust is not None and msg.robust.stage >= self._epoch:
                 self.inner.receive(msg)
