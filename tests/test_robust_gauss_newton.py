@@ -20,7 +20,7 @@ from swarmpose.gauss_newton.block.agent import BlockAgent, BlockOptions
 from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.gauss_newton.robust.agent import RobustBlockAgent, TeamRobust
 from swarmpose.gauss_newton.robust.ledger import ranks
-from swarmpose.pgo.robust import RobustOptions, solve_robust
+from swarmpose.pgo.robust import MAX_DESCENT, RobustOptions, solve_robust
 from swarmpose.problem.graph import PoseGraph
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario, save_scenario
@@ -105,6 +105,20 @@ def test_a_readmission_rung_keeps_a_set_that_passes_and_restores_one_that_does_n
             assert agent.rung == 1 and not agent.done and agent.w[inlier] == 1.0
         else:  # another agent's member failed: the set before the rung, and done
             assert agent.done and agent.w[inlier] == 0.0
+
+
+def test_the_binary_descent_ends_after_the_centralized_number_of_solves(tmp_path: Path) -> None:
+    """A set that keeps changing (a 2-cycle of the descent) is left after MAX_DESCENT solves, counted
+    from the descent's start, as :func:`swarmpose.pgo.robust.solve_robust` leaves it."""
+    scenario, _ = lattice_scenario(tmp_path, 4, 0.1)
+    run = simulate(build_team(scenario), options=BlockOptions(relaxation=OMEGA), robust=TeamRobust(RobustOptions(), 4))
+    assert run.converged and run.robust_agents is not None
+    agent = run.robust_agents[0]
+    for solves, leaves in ((MAX_DESCENT - 1, False), (MAX_DESCENT, True)):
+        agent.done, agent.rung, agent.descent, agent.value = False, None, True, 0.0  # the set changed
+        agent._descent_from = agent.updates - solves
+        agent._advance()
+        assert (agent.rung == 0) is leaves and agent.descent
 
 
 def test_every_measurement_has_exactly_one_decider(tmp_path: Path) -> None:

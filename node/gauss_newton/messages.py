@@ -8,7 +8,8 @@
               "rotation" phase of the chordal start); a robust agent (``--robust``) adds
               "robust": {"stage", "ready", "done", "value", "hops", "previous",
                          "wi": [pose ids], "wj": [pose ids], "w": [floats], "wp": [floats]}
-              (:mod:`swarmpose.gauss_newton.robust.agent`); without it the message is as before
+              (:mod:`swarmpose.gauss_newton.robust.agent`), and its "k" is its round; without
+              it the message is as before
     meas:     {"v": 1, "id", "dimension", "estimator": "gauss-newton", "owned": [pose ids],
                "neighbours": [agent ids], "meas": [{"i", "j", "t", "R", "kappa", "tau"}, ...]}
               (the measurements whose first pose the agent owns, each counted once in the team)

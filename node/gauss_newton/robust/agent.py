@@ -17,8 +17,9 @@ fixes the binary set by ``w = [r² ≤ c̄²]``.  Here every agent runs the same
   for the others from their messages, and runs block Gauss–Newton on the reweighted local graph.
   Whether its decided weights are all 0 or 1 and unchanged is spread by min-consensus (AND).  If
   the whole team's were, the GNC path has ended and the next stages use ``μ = ∞``
-  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide.
-  Otherwise μ ← 1.4μ.
+  (``w = [r² ≤ c̄²]``, the centralized binary descent) until that set is unchanged team-wide, or
+  after :data:`~swarmpose.pgo.robust.MAX_DESCENT` solves (a set may alternate between two, as in the
+  centralized descent).  Otherwise μ ← 1.4μ.
 * re-admission, the centralized maximum-consensus ladder (:func:`~swarmpose.pgo.robust.solve_robust`,
   ``READMIT_FACTORS``) in two stages a rung: *trial* — each decider puts its rejected measurements
   with ``r² ≤ a·c̄²`` back at weight 1 and the team re-solves; whether none came back is flooded (AND);
@@ -136,6 +137,7 @@ class RobustBlockAgent:
         self.diameter = robust.team_size - 1
         self.stage, self.ready, self.done, self.descent = PLAIN, False, False, False
         self.value, self.hops, self.previous, self.mu, self.updates = 0.0, 0, 0.0, 0.0, 0
+        self._descent_from = 0  # the weight updates of the GNC path, once the descent has begun
         self.w = np.ones(local.graph.m)
         self._wp = np.ones(local.graph.m)
         self._applied = np.ones(local.graph.m)
@@ -337,12 +339,12 @@ class RobustBlockAgent:
                 self.done = True
                 return
             self.mu = initial_mu(GNC_TLS, final, self.c2)
-        elif self.descent and (final >= 1.0 or self.updates >= MAX_OUTER + MAX_DESCENT):
+        elif self.descent and (final >= 1.0 or self.updates - self._descent_from >= MAX_DESCENT):
             self.rung = 0
             self._trial()
             return
         elif not self.descent and (final >= 1.0 or self.updates >= MAX_OUTER):
-            self.descent = True
+            self.descent, self._descent_from = True, self.updates
             if self._restarts:
                 self.value = 0.0  # the GNC weights solved afresh first (the centralized binary descent)
                 self.updates += 1
