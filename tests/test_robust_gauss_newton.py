@@ -270,3 +270,5 @@ def test_agent_flags_build_the_robust_estimator_or_are_refused(tmp_path: Path) -
         make_estimator(data, GaussNewtonOptions(trust_odometry=True))
     with pytest.raises(SwarmposeError, match="block method"):
         make_estimator(data, GaussNewtonOptions(robust="gnc-tls", gn_method="two-level"))
+    with pytest.raises(SwarmposeError, match="--robust"):  # a stray flag, whichever the method
+        make_estimator(data, GaussNewtonOptions(threshold=9.0, gn_method="two-level"))

@@ -19,11 +19,10 @@ from typing import TYPE_CHECKING, Any
 from swarmpose.errors import SwarmposeError
 from swarmpose.families import EstimatorFamily
 from swarmpose.gauss_newton.messages import NAME, PoseMeasurementSet, decode_pose_measurements
-from swarmpose.gauss_newton.options import METHODS, ROBUST_LOSSES, GaussNewtonOptions
+from swarmpose.gauss_newton.options import METHODS, GaussNewtonOptions, robust_options
 
 if TYPE_CHECKING:
     from swarmpose.families import Judge
-    from swarmpose.gauss_newton.robust.agent import TeamRobust
     from swarmpose.problem.agent_file import AgentData
     from swarmpose.problem.scenario import Scenario
     from swarmpose.runtime.estimator import Estimator
@@ -42,36 +41,22 @@ def make_estimator(data: AgentData, options: GaussNewtonOptions) -> Estimator:
     or ``two-level`` (lock-step PS with two-level CG; the team list is all it reads of the others)."""
     if options.gn_method not in METHODS:
         raise SwarmposeError(f"unknown gauss-newton method {options.gn_method!r}; available: {', '.join(METHODS)}")
+    # its flags are checked before the data is read
+    robust = robust_options(options.robust, options.threshold, options.trust_odometry, options.gn_method)
     if options.gn_method == "two-level":
-        if options.robust != "none":
-            raise SwarmposeError("--robust runs with the block method (--gn-method block)")
         from swarmpose.gauss_newton.two_level.estimator import TwoLevelEstimator
 
         return TwoLevelEstimator(data.local_graph(), data.team(), options.gn_init)
-    robust = _team_robust(data, options)  # its flags are checked before the data is read
     if robust is not None:
+        from swarmpose.gauss_newton.robust.agent import TeamRobust
         from swarmpose.gauss_newton.robust.estimator import RobustBlockEstimator, robust_block_options
 
-        return RobustBlockEstimator(data.local_graph(), robust_block_options(options.gn_init), robust)
+        return RobustBlockEstimator(data.local_graph(), robust_block_options(options.gn_init),
+                                    TeamRobust(robust, len(data.team())))
     from swarmpose.gauss_newton.block.agent import BlockOptions
     from swarmpose.gauss_newton.block.estimator import BlockEstimator
 
     return BlockEstimator(data.local_graph(), BlockOptions(init=options.gn_init))
-
-
-def _team_robust(data: AgentData, options: GaussNewtonOptions) -> TeamRobust | None:
-    """The robust outer loop's shared settings (``--robust``), or None; its flags alone are refused."""
-    if options.robust == "none":
-        if options.threshold is not None or options.trust_odometry:
-            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls")
-        return None
-    if options.robust not in ROBUST_LOSSES:
-        raise SwarmposeError(f"--robust {options.robust} is the consensus estimator's; gauss-newton takes gnc-tls")
-    from swarmpose.gauss_newton.robust.agent import TeamRobust
-    from swarmpose.pgo.robust import RobustOptions
-
-    return TeamRobust(RobustOptions(loss=options.robust, threshold=options.threshold,
-                                    trust_odometry=options.trust_odometry), len(data.team()))
 
 
 def make_judge(measurements: Mapping[int, Any], scenario: Scenario | None) -> Judge:

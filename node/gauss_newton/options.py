@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
+from swarmpose.errors import SwarmposeError
 from swarmpose.runtime.arguments import positive
 from swarmpose.runtime.flags import flag
+
+if TYPE_CHECKING:
+    from swarmpose.pgo.robust import RobustOptions
 
 METHODS = ("block", "two-level")
 INITS = ("chordal", "given")
@@ -30,3 +35,20 @@ class GaussNewtonOptions:
                                    "the χ² quantile, docs/robust.md)", metavar="C2", parse=positive)
     trust_odometry: bool = flag(False, "--trust-odometry", "--robust: odometry (consecutive pose ids) is never "
                                 "rejected", switch=True)
+
+
+def robust_options(loss: str, threshold: float | None, trust_odometry: bool, method: str) -> RobustOptions | None:
+    """The robust outer loop asked for (``--robust gnc-tls``, for ``simulate`` and the agents alike), or
+    None; ``--threshold``/``--trust-odometry`` without it, another family's loss, or the two-level
+    method are refused with one line."""
+    if loss == "none":
+        if threshold is not None or trust_odometry:
+            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls")
+        return None
+    if loss not in ROBUST_LOSSES:
+        raise SwarmposeError(f"--robust {loss} is the consensus estimator's; gauss-newton takes gnc-tls")
+    if method != "block":
+        raise SwarmposeError(f"--robust {loss} runs with the block method (--gn-method block)")
+    from swarmpose.pgo.robust import RobustOptions
+
+    return RobustOptions(loss=loss, threshold=threshold, trust_odometry=trust_odometry)

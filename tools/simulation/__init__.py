@@ -22,7 +22,7 @@ from swarmpose.consensus.options import (
 from swarmpose.consensus.problem import build_problem
 from swarmpose.consensus.robust import robust_test
 from swarmpose.errors import SwarmposeError
-from swarmpose.gauss_newton.options import INITS, METHODS
+from swarmpose.gauss_newton.options import INITS, METHODS, robust_options
 from swarmpose.pgo.robust import GNC_TLS, RobustOptions
 from swarmpose.problem.local_graph import measurement_graph
 from swarmpose.problem.scenario import Scenario
@@ -112,15 +112,7 @@ def _robust_options(options: SimulateOptions) -> RobustOptions | None:
     """The robust run asked for, or None; its flags alone, or with the two-level method, are refused."""
     if options.noise_t is not None or options.noise_r is not None:
         raise SwarmposeError("--noise-t and --noise-r go with the consensus estimator's --robust pairwise")
-    if options.robust == "none":
-        if options.threshold is not None or options.trust_odometry:
-            raise SwarmposeError("--threshold and --trust-odometry go with --robust gnc-tls")
-        return None
-    if options.robust != GNC_TLS:
-        raise SwarmposeError(f"--robust {options.robust} is the consensus estimator's; gauss-newton takes gnc-tls")
-    if options.gn_method != "block":
-        raise SwarmposeError("--robust gnc-tls runs with the block method (--gn-method block)")
-    return RobustOptions(loss=options.robust, threshold=options.threshold, trust_odometry=options.trust_odometry)
+    return robust_options(options.robust, options.threshold, options.trust_odometry, options.gn_method)
 
 
 def _simulate_gauss_newton(scenario: Scenario, options: SimulateOptions, progress: ProgressFn | None) -> TeamResult:

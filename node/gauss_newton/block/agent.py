@@ -46,6 +46,7 @@ in ``rotation``, ``R`` afterwards — 12 float64 per pose in 3-D.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -68,6 +69,13 @@ MAX_INIT_STEPS = 500
 # needs current ones (``ordered``, or a serial schedule).
 RELAXATION = 1.0
 SOR_RELAXATION = 1.8
+
+
+def gauss_seidel_turn(agent: int, steps: int, versions: Mapping[int, int]) -> bool:
+    """Whether ``agent``, after ``steps`` steps, may take the next one: every lower-id neighbour has
+    published version ≥ steps + 1 and every higher-id one version ≥ steps (``versions``: each
+    neighbour's latest) — asynchronous Gauss–Seidel in agent-id order (:meth:`BlockAgent.may_step`)."""
+    return all(v >= (steps + 1 if a < agent else steps) for a, v in versions.items())
 
 
 @dataclass(frozen=True)
@@ -206,8 +214,7 @@ class BlockAgent:
             return False
         if not self.options.ordered:
             return True
-        r = self.version
-        return all(v >= (r + 1 if a < self.agent else r) for a, v in self.foreign.version.items())
+        return gauss_seidel_turn(self.agent, self.version, self.foreign.version)
 
     def receive(self, msg: PoseState) -> bool:
         """Take a neighbour's message (older or repeated versions are ignored); True if stored."""

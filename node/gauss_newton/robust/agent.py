@@ -74,7 +74,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from swarmpose.errors import SwarmposeError
-from swarmpose.gauss_newton.block.agent import AgentStep, BlockAgent, BlockOptions
+from swarmpose.gauss_newton.block.agent import AgentStep, BlockAgent, BlockOptions, gauss_seidel_turn
 from swarmpose.gauss_newton.block.step import StepReport
 from swarmpose.gauss_newton.messages import PoseState, RobustFields
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON
@@ -180,12 +180,9 @@ class RobustBlockAgent:
     def may_step(self) -> bool:
         """Whether round r + 1 may be taken: every lower-id neighbour's latest message is of round
         r + 1 (or later) and every higher-id one's of round r (module docstring, "Rounds")."""
-        r = self.round
-        for b in self.local.neighbours:
-            msg = self._latest.get(b)
-            if msg is None or msg.k < (r + 1 if b < self.agent else r):
-                return False
-        return True
+        if not self._latest.keys() >= set(self.local.neighbours):
+            return False
+        return gauss_seidel_turn(self.agent, self.round, {b: msg.k for b, msg in self._latest.items()})
 
     def estimate(self) -> tuple[np.ndarray, np.ndarray]:
         return self.inner.estimate()
