@@ -96,15 +96,18 @@ def _started(d: int, seed: int = 4) -> tuple[ConsensusEstimator, dict[int, State
 
 
 @pytest.mark.parametrize("d", [2, 3])
-def test_estimator_step_is_the_reference_step(d: int) -> None:
+@pytest.mark.parametrize("staleness, rotation_scale", [(0.0, 1.0), (1.0, 1.0), (4.0, 0.25)])
+def test_estimator_step_is_the_reference_step(d: int, staleness: float, rotation_scale: float) -> None:
+    """The translation with the full ε, the rotation with ε shrunk by 1/staleness beyond one step."""
     est, latest = _started(d)
     assert est.local is not None and est.eps is not None
     nb = est.local.neighbours.tolist()
     t_nb, x_nb = np.stack([latest[j].t for j in nb]), np.stack([latest[j].x for j in nb])
     for _ in range(5):
-        want_t, want_x = step(est.local, est.t, est.x, t_nb, x_nb, 0.5 * est.eps)
+        want_t, _ = step(est.local, est.t, est.x, t_nb, x_nb, est.eps)
+        _, want_x = step(est.local, est.t, est.x, t_nb, x_nb, rotation_scale * est.eps)
         t_dot, x_dot = velocities(est.local, est.t, est.x, t_nb, x_nb)
-        est.step(latest, 0.5)
+        est.step(latest, staleness)
         np.testing.assert_allclose(est.t, want_t, rtol=0, atol=1e-12)
         np.testing.assert_allclose(est.x, want_x, rtol=0, atol=1e-12)
         assert est.residual() == pytest.approx(float(np.sqrt(np.sum(t_dot**2) + np.sum(x_dot**2))), rel=1e-12)

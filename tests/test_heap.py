@@ -99,3 +99,20 @@ def test_one_arena_serves_every_thread() -> None:
 def test_the_environment_keeps_its_own_arena_limit(env: dict[str, str]) -> None:
     set_here, arenas = _arenas("one", env)
     assert not set_here and 1 < arenas <= 4
+
+
+def test_finding_the_c_library_starts_no_process():
+    """An agent builds its trimmer after its Zenoh session is open, and a fork then is what the
+    runtime must never do (``ctypes.util.find_library`` ran ``ldconfig -p``, and the vfork'd child,
+    with the agent's command line, was counted as a sixth agent of a five-agent team)."""
+    program = textwrap.dedent("""
+        import subprocess
+        def refuse(*args, **kwargs):
+            raise AssertionError(f"a process was started: {args}")
+        subprocess.Popen = refuse
+        from swarmpose.runtime.heap import HeapTrimmer, one_arena
+        one_arena()
+        assert HeapTrimmer().available
+    """)
+    proc = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr

@@ -1,4 +1,4 @@
-"""The step damping an agent applies when its neighbours' values are old."""
+"""How old an agent's neighbour values are, the step damping that follows, and when it republishes."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from swarmpose.consensus import messages
-from swarmpose.runtime.agent import FRESH_INTERVALS, HEARTBEAT_S, delay_damping, republish_after
+from swarmpose.runtime.agent import HEARTBEAT_S, REPUBLISH_INTERVALS, republish_after, staleness
+from swarmpose.runtime.estimator import stale_step_scale
 from tests.runtime_helpers import accepted
 
 NOW = 1.8e9  # a wall-clock time (s): the stamps and the step use the same one, so load cannot skew ages
@@ -20,20 +21,27 @@ def _held(*ages_s: float) -> dict[int, messages.State]:
 
 
 @pytest.mark.parametrize("ages, interval, expected", [
-    ((0.0, 0.0), 0.01, 1.0),
-    ((0.0, 0.5 * FRESH_INTERVALS * 0.01), 0.01, 1.0),
-    ((0.0, 0.05), 0.01, FRESH_INTERVALS * 0.01 / 0.05),
-    ((1.0, 0.2), 0.1, FRESH_INTERVALS * 0.1 / 1.0),
+    ((0.0, 0.0), 0.01, 0.0),
+    ((0.0, 0.01), 0.01, 1.0),
+    ((0.02, 0.05), 0.01, 5.0),
+    ((1.0, 0.2), 0.1, 10.0),
 ])
-def test_the_step_is_scaled_by_the_oldest_neighbour_value_beyond_a_few_own_intervals(ages, interval, expected):
-    """1 while every value is at most FRESH_INTERVALS of the agent's own step intervals old, then
-    FRESH_INTERVALS·interval / age of the oldest (the 50 ± 10 ms delay test depends on it)."""
-    assert delay_damping(_held(*ages), interval, NOW) == pytest.approx(expected, rel=1e-5)  # stamps: float64 s
+def test_staleness_is_the_oldest_neighbour_value_in_own_step_intervals(ages, interval, expected):
+    assert staleness(_held(*ages), interval, NOW) == pytest.approx(expected, rel=1e-5)  # stamps: float64 s
 
 
-@pytest.mark.parametrize("interval, expected", [(0.01, FRESH_INTERVALS * 0.01), (0.05, FRESH_INTERVALS * 0.05),
-                                                (HEARTBEAT_S / FRESH_INTERVALS, HEARTBEAT_S), (1.0, HEARTBEAT_S)])
-def test_an_agent_without_news_republishes_once_a_value_of_its_would_be_stale(interval, expected):
-    """After FRESH_INTERVALS of its own step intervals (the age at which the damping calls a value old),
-    never later than the heartbeat."""
+def test_a_stamp_ahead_of_this_clock_counts_as_fresh():
+    assert staleness(_held(-0.5, 0.0), 0.01, NOW) == 0.0
+
+
+@pytest.mark.parametrize("stale, fresh, expected", [(0.0, 1.0, 1.0), (1.0, 1.0, 1.0), (4.0, 1.0, 0.25),
+                                                    (2.0, 2.0, 1.0), (5.0, 2.0, 0.4)])
+def test_the_step_shrinks_in_proportion_beyond_the_fresh_steps(stale, fresh, expected):
+    assert stale_step_scale(stale, fresh) == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("interval, expected", [(0.01, REPUBLISH_INTERVALS * 0.01), (0.05, REPUBLISH_INTERVALS * 0.05),
+                                                (HEARTBEAT_S / REPUBLISH_INTERVALS, HEARTBEAT_S), (1.0, HEARTBEAT_S)])
+def test_an_agent_without_news_republishes_after_two_of_its_step_intervals(interval, expected):
+    """After REPUBLISH_INTERVALS of its own step intervals, never later than the heartbeat."""
     assert republish_after(interval) == pytest.approx(expected)

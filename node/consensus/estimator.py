@@ -9,6 +9,7 @@ consistency (19)/(20)); then every iteration takes one Euler step of (1) with in
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -30,7 +31,24 @@ from swarmpose.consensus.robust import PairwiseTest
 from swarmpose.errors import SwarmposeError
 from swarmpose.geometry import rotation
 from swarmpose.problem.local import LocalProblem
+from swarmpose.runtime.estimator import stale_step_scale
 from swarmpose.runtime.wire import Rejected
+
+# The rotation law's step is shrunk once a neighbour value is older than one of the agent's own step
+# intervals, the age of the values a synchronous (Jacobi) iteration uses.  Its interaction matrix
+# (2) turns the update by up to θ/2 and scales it by up to (θ/2)/sin(θ/2), so with large rotations
+# the delayed law oscillates where the linear one would not (docs/runtime.md, "Loss and delay").
+# The translation laws (3a)/(21) are not shrunk: with a self-weight 1 − ε·d_i ≥ ½ a step is a
+# convex combination of the agent's value and its neighbours' (older) ones, which converges for
+# any bounded delay.
+ROTATION_FRESH_STEPS = 1.0
+# A step that moves no coordinate by more than this, relative to max(1, |coordinate|), is rounding: a few
+# units in the last place of a float64 at the scale of the estimate.
+ROUNDING_MOVE = 8 * sys.float_info.epsilon
+
+
+def _moved(before: list[float], after: list[float]) -> bool:
+    return any(abs(b - a) > ROUNDING_MOVE * max(1.0, abs(a)) for a, b in zip(before, after, strict=True))
 
 
 class ConsensusEstimator:
@@ -135,20 +153,27 @@ class ConsensusEstimator:
         if self.mode != "translation":
             self._x = own_state.x.copy()
 
-    def step(self, latest: Mapping[int, State], scale: float = 1.0) -> None:
-        """One Euler step of (1) (:class:`~.agent_law.AgentLaw`, the law in plain floats)."""
+    def step(self, latest: Mapping[int, State], staleness: float = 0.0) -> bool:
+        """One Euler step of (1) (:class:`~.agent_law.AgentLaw`, the law in plain floats), the rotation
+        part shrunk for old neighbour values (:data:`ROTATION_FRESH_STEPS`).
+
+        Whether the estimate moved by more than rounding (:data:`ROUNDING_MOVE`): a converged team's
+        steps move nothing, or a last bit or two as the rounding of each agent's sums goes, and then the
+        agent has nothing new to send (the heartbeat carries such moves)."""
         assert self._law is not None and self.eps is not None, "start() must run before step()"
         states = [latest[j] for j in self._order]
         t_i, x_i = self._t.tolist(), self._x.tolist()
         t_dot, x_dot = self._law.velocities(t_i, x_i, [s.t.tolist() for s in states], [s.x.tolist() for s in states])
-        h = scale * self.eps
-        t_new = [t + h * v for t, v in zip(t_i, t_dot, strict=True)]
-        x_new = [x + h * v for x, v in zip(x_i, x_dot, strict=True)]
+        h_x = stale_step_scale(staleness, ROTATION_FRESH_STEPS) * self.eps
+        t_new = [t + self.eps * v for t, v in zip(t_i, t_dot, strict=True)]
+        x_new = [x + h_x * v for x, v in zip(x_i, x_dot, strict=True)]
         self._residual = math.sqrt(sum(v * v for v in t_dot) + sum(v * v for v in x_dot))
-        if all(math.isfinite(v) for v in t_new) and all(math.isfinite(v) for v in x_new):
+        if not (all(math.isfinite(v) for v in t_new) and all(math.isfinite(v) for v in x_new)):
             # finite but absurd neighbour values (the wire admits any finite float) can overflow the
             # law; such a step is not taken, so the estimate stays finite and recovers with sane values
-            self._t, self._x = np.array(t_new), np.array(x_new)
+            return False
+        self._t, self._x = np.array(t_new), np.array(x_new)
+        return _moved(t_i, t_new) or _moved(x_i, x_new)
 
     @property
     def t(self) -> np.ndarray:

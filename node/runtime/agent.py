@@ -58,40 +58,45 @@ IDLE_WAIT_S = 0.0005
 NEWS_WAIT_S = 0.05
 STARTUP_QUERY_TIMEOUT_S = 1.0
 INTERVAL_SMOOTHING = 0.9
-# Neighbour values up to this many of the agent's own step intervals old count as fresh.
-FRESH_INTERVALS = 2.0
+# An agent without news republishes after this many of its own step intervals (republish_after).
+REPUBLISH_INTERVALS = 2.0
 
 
-def delay_damping(latest: dict[int, Any], interval_s: float, now: float) -> float:
-    """Step scale in (0, 1] that keeps ``ε × staleness`` bounded when neighbour values are old.
+def staleness(latest: dict[int, Any], interval_s: float, now: float) -> float:
+    """How old the oldest neighbour value is, in this agent's own step intervals: what the
+    estimator's delay damping needs (:func:`swarmpose.runtime.estimator.stale_step_scale`).
 
-    With values τ seconds old an agent taking steps every ``interval_s`` applies about
-    τ/interval_s steps on the same stale information; delayed consensus is stable when
-    ``ε·τ`` stays small, and the rotation law, whose interaction matrix turns the update
-    direction by up to θ/2, is the first to oscillate.  So the step is scaled by
-    ``FRESH_INTERVALS·interval_s / τ`` once τ exceeds that (no change for fresh values).  τ is
-    measured with the senders' stamps: it assumes clocks synchronised to well below the
-    delay (NTP); a clock ahead of ours only weakens the damping back to the plain law.
-    ``now`` is this agent's wall-clock time (``time.time()``) when the step is taken.
+    Ages are measured with the senders' stamps: they assume clocks synchronised to well below the
+    delay (NTP); a clock ahead of ours only weakens the damping back to the plain law.  ``now`` is
+    this agent's wall-clock time (``time.time()``) when the step is taken, ``interval_s`` its
+    smoothed step interval.
     """
     age = now - min(s.stamp for s in latest.values())
-    fresh = FRESH_INTERVALS * interval_s
-    return 1.0 if age <= fresh else fresh / age
+    return max(age, 0.0) / interval_s
 
 
-def republish_after(interval_s: float) -> float:
+def republish_after(interval_s: float, settled: bool = False) -> float:
     """Seconds without a publication after which an agent republishes its latest state (fresh stamp):
-    ``FRESH_INTERVALS`` of its own smoothed step intervals, at most :data:`HEARTBEAT_S`.
+    ``REPUBLISH_INTERVALS`` of its own smoothed step intervals, at most :data:`HEARTBEAT_S`; the
+    heartbeat itself once ``settled`` (its last step changed nothing).
 
     An agent steps only when a neighbour sent something new, and publishes only when it steps, so a
     lost message is news that never comes: with every message lost with probability ½ (``--loss``)
     each step reaches about one neighbour, so the chain of steps dies out and the team waits for the
-    next heartbeat (docs/runtime.md has the rates).  Republishing once the silence is as long as the
-    age at which the delay damping calls a value stale replaces a lost state before it gets stale.
+    next heartbeat (docs/runtime.md has the rates).  Republishing after two step intervals of silence
+    replaces a lost state while it is as old as a delivered one gets under queueing (``--rate auto``
+    holds a value's age at about two steps, :mod:`swarmpose.runtime.pacing`).
     In a team whose news comes every step nothing changes: an agent's intervals are the gaps between
     its neighbours' news, so it republishes only after two of them.
+
+    A settled agent's state is what it last sent, and a lost copy of it loses nothing its neighbours
+    do not hold already or get at the next heartbeat: a converged team then sends heartbeats only,
+    and leaves the processors to the rest of the machine (an observer starting, other jobs), where
+    republishing every two intervals would keep every neighbour stepping at the team's full rate.
     """
-    return min(HEARTBEAT_S, FRESH_INTERVALS * interval_s)
+    if settled:
+        return HEARTBEAT_S
+    return min(HEARTBEAT_S, REPUBLISH_INTERVALS * interval_s)
 
 
 @dataclass
@@ -357,7 +362,7 @@ class Agent:
                 break
             stepped = self._step_if_news(clock, publish, telemetry)
             now = time.monotonic()
-            republish = LOCKSTEP_HEARTBEAT_S if lockstep else republish_after(clock.interval)
+            republish = LOCKSTEP_HEARTBEAT_S if lockstep else republish_after(clock.interval, clock.settled)
             if now - clock.last_publish >= republish:
                 publish()
                 clock.last_publish = now
@@ -400,14 +405,15 @@ class Agent:
         if version == clock.used_version or not set(self.neighbours) <= latest.keys():
             return False
         started = time.perf_counter()
-        changed = self.estimator.step(latest, delay_damping(latest, clock.interval, time.time()))
+        changed = self.estimator.step(latest, staleness(latest, clock.interval, time.time()))
         clock.interval = INTERVAL_SMOOTHING * clock.interval + (1 - INTERVAL_SMOOTHING) * (started - clock.last_step)
         clock.last_step = started
         clock.used_version = version
         self.iteration += 1
         clock.window_count += 1
         self._persist()
-        if changed is not False:  # an estimator with nothing new (two-level: no stage progress) waits
+        clock.settled = changed is False
+        if not clock.settled:  # an estimator with nothing new (a fixed point; two-level: no stage progress) waits
             publish()
             clock.last_publish = time.monotonic()
         if telemetry is not None:
@@ -421,8 +427,8 @@ class Agent:
 @dataclass
 class _LoopClock:
     """The update loop's timing state: next tick, last publish, the rate window, the last ``--rate auto``
-    control step, the last step's neighbour version, whether the injected pause happened, and the
-    smoothed step interval."""
+    control step, the last step's neighbour version, whether that step changed nothing, whether the
+    injected pause happened, and the smoothed step interval."""
 
     next_tick: float
     interval: float
@@ -431,6 +437,7 @@ class _LoopClock:
     window_count: int = 0
     last_control: float = 0.0
     used_version: int = -1
+    settled: bool = False  # the last step changed nothing
     paused: bool = False
     last_step: float = field(default_factory=time.perf_counter)
 

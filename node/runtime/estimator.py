@@ -15,6 +15,18 @@ from typing import Any, Protocol
 from swarmpose.runtime.wire import Rejected
 
 
+def stale_step_scale(staleness: float, fresh_steps: float) -> float:
+    """Step scale in (0, 1] for neighbour values ``staleness`` of the agent's steps old: 1 up to
+    ``fresh_steps``, then ``fresh_steps / staleness``.
+
+    With values τ seconds old an agent stepping every Δ seconds applies about τ/Δ steps to the same
+    stale information, and a delayed iteration stays stable while its step size times that count
+    stays bounded; so beyond ``fresh_steps`` the step shrinks in proportion (what it achieves per
+    second then depends on τ only, not on how often the agent steps).
+    """
+    return 1.0 if staleness <= fresh_steps else fresh_steps / staleness
+
+
 class Estimator(Protocol):
     """A distributed estimator run by one agent."""
 
@@ -49,12 +61,13 @@ class Estimator(Protocol):
     def resume(self, own_state: Any) -> None:
         """Take up a previously published state of this agent (a restart, before start())."""
 
-    def step(self, latest: Mapping[int, Any], scale: float = 1.0) -> bool | None:
+    def step(self, latest: Mapping[int, Any], staleness: float = 0.0) -> bool | None:
         """One asynchronous update with the latest state received from every neighbour.
 
-        ``scale`` ∈ (0, 1] shrinks the step when the neighbour values are old (delays).  False
-        means the update produced nothing new to send (the transport then only re-sends its last
-        message at the heartbeat); None or True, publish now.
+        ``staleness`` is the age of the oldest of those values in this agent's own step intervals
+        (:func:`swarmpose.runtime.agent.staleness`); a family whose law needs it shrinks its step by
+        :func:`stale_step_scale`.  False means the update produced nothing new to send (the
+        transport then only re-sends its last message at the heartbeat); None or True, publish now.
         """
 
     def residual(self) -> float:

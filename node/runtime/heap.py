@@ -19,7 +19,7 @@ allocate from one arena (``M_ARENA_MAX`` = 1), so free bytes one thread left are
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
+import functools
 import os
 import time
 from collections.abc import Callable
@@ -30,10 +30,16 @@ M_ARENA_MAX = -8
 ARENA_MAX_VARIABLE, ARENA_MAX_TUNABLE = "MALLOC_ARENA_MAX", "glibc.malloc.arena_max="
 
 
+@functools.cache
 def _libc() -> ctypes.CDLL | None:
+    """The C library this process runs on: the symbols already loaded (``dlopen(NULL)``).
+
+    Not ``ctypes.util.find_library("c")``: on Linux that runs ``ldconfig -p`` in a child process, a
+    fork (vfork + exec) of a process whose Zenoh session may be open, and a copy of the process's
+    command line that a cleanup by name counts as one more agent."""
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c"))
-    except (OSError, TypeError):
+        return ctypes.CDLL(None)
+    except OSError:
         return None
 
 

@@ -15,8 +15,8 @@ its rate so that this queueing delay stays within one of its own step intervals:
 
 once per ``CONTROL_S`` with at least ``MIN_SAMPLES`` delays (otherwise r is kept).  At a fixed point
 r·q = FRESH_FRACTION = 1: a neighbour's value, published up to one of its steps before and then
-queued for about one more, is about two steps old when it is used — where the delay damping
-(:data:`swarmpose.runtime.agent.FRESH_INTERVALS` = 2) begins to shrink the step.  Stepping faster
+queued for about one more, is about two steps old when it is used — where the estimators' delay damping
+(:func:`swarmpose.runtime.estimator.stale_step_scale`) shrinks the step.  Stepping faster
 would only apply more damped steps to the same old values and queue more messages; stepping slower
 leaves delivered news unused.  On an idle machine q is a fraction of a millisecond and the rate stays
 at the cap; as the team nears what the machine carries (or other work takes the processors) the

@@ -18,7 +18,12 @@ from swarmpose.gauss_newton.messages import (
 )
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON
 from swarmpose.problem.local_graph import LocalGraph
+from swarmpose.runtime.estimator import stale_step_scale
 from swarmpose.runtime.wire import Rejected
+
+# A block update's scale shrinks once the foreign poses are older than two of the agent's own steps
+# (the age a value has under ``--rate auto``'s queueing target, swarmpose.runtime.pacing).
+BLOCK_FRESH_STEPS = 2.0
 
 
 class PoseAgentAdapter:
@@ -95,8 +100,10 @@ class BlockEstimator(PoseAgentAdapter):
         if own_state.phase == GAUSS_NEWTON and np.array_equal(np.sort(own_state.ids), self.local.poses):
             self.gn.restore(own_state)
 
-    def step(self, latest: Mapping[int, PoseState], scale: float = 1.0) -> None:
+    def step(self, latest: Mapping[int, PoseState], staleness: float = 0.0) -> None:
+        """The block update with the latest foreign poses, shrunk once they are more than
+        :data:`BLOCK_FRESH_STEPS` of this agent's steps old."""
         for msg in latest.values():
             self.gn.receive(msg)
         if self.gn.may_step():
-            self._record(self.gn.step(scale))
+            self._record(self.gn.step(stale_step_scale(staleness, BLOCK_FRESH_STEPS)))

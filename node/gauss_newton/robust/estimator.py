@@ -56,8 +56,8 @@ class RobustBlockEstimator(PoseAgentAdapter):
     def resume(self, own_state: PoseState) -> None:
         """Nothing to take up: the team's rounds went on without this agent (module docstring)."""
 
-    def step(self, latest: Mapping[int, PoseState], scale: float = 1.0) -> bool:
-        """The next round if the round rule allows it (``scale`` is not used: module docstring);
+    def step(self, latest: Mapping[int, PoseState], staleness: float = 0.0) -> bool:
+        """The next round if the round rule allows it (``staleness`` is not used: module docstring);
         whether there is a new state to publish."""
         for msg in latest.values():
             self.gn.receive(msg)

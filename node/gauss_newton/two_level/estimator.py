@@ -91,7 +91,7 @@ class TwoLevelEstimator:
     def resume(self, own_state: StageMessage) -> None:
         """Stages run in lock-step from the start: a restarted agent cannot take up a stage again."""
 
-    def step(self, latest: Mapping[int, StageMessage], scale: float = 1.0) -> bool:
+    def step(self, latest: Mapping[int, StageMessage], staleness: float = 0.0) -> bool:
         """Whether a stage was completed or the gather in progress learnt a contribution."""
         self._stepped = True
         if self._absorbing:
