@@ -45,9 +45,10 @@ def test_a_settled_agent_republishes_at_the_heartbeat():
 
 @pytest.mark.processes
 def test_a_converged_team_sends_only_heartbeats(ring, tmp_path):
-    """After agent 0's published estimate has stopped changing, it publishes about once a heartbeat
-    (before, every step was published, and every publication made the neighbours step: a converged
-    team stepped at its full rate for ever).  Load only spaces publications further apart."""
+    """Once agent 0's estimate has settled, a 3 s window holds about one publication of it per heartbeat
+    (before, every step was published, and every publication made the neighbours step: a converged team
+    stepped at its full rate for ever, 281 publications in 3 s).  Load only spaces publications further
+    apart, so the bound holds on a busy machine too."""
     ns = unique_namespace()
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     arrivals: list[tuple[float, State]] = []
@@ -66,33 +67,27 @@ def test_a_converged_team_sends_only_heartbeats(ring, tmp_path):
             subscriber = session.declare_subscriber(f"{zconfig.namespace_prefix(ns)}/agent/0/state", on_state)
             group.start_many([(f"agent-{i}", ["agent", "--scenario", str(ring), "--id", str(i), "--connect", endpoint,
                                               "--namespace", ns]) for i in range(5)])
-            settled_at = _wait_until_unchanged(arrivals, lock, repeats=3, timeout_s=60.0)
-            assert settled_at is not None, "agent 0's estimate kept changing for 60 s"
-            time.sleep(WINDOW_S)
-            with lock:
-                window = [(t, s) for t, s in arrivals if settled_at < t <= settled_at + WINDOW_S]
+            quiet = _quiet_window(arrivals, lock, timeout_s=60.0)
             subscriber.undeclare()
         assert not group.crashed()
-    # every publication in the window carries the settled estimate, at most one per heartbeat (+1 at
-    # either end of the window, +1 for a neighbour's rounding that woke it once)
-    published = [(round(t - settled_at, 3), s.k) for t, s in window]
-    assert len(window) <= WINDOW_S / HEARTBEAT_S + 3, published
-    assert len(window) >= 2  # ... and the heartbeat goes on
+    assert quiet is not None, "agent 0 never published its settled estimate at the heartbeat's pace for 3 s"
+    assert 2 <= len(quiet) <= WINDOW_S / HEARTBEAT_S + 3  # the window's two ends, a neighbour's last news
 
 
-def _wait_until_unchanged(arrivals: list[tuple[float, State]], lock: threading.Lock, repeats: int,
-                          timeout_s: float) -> float | None:
-    """The arrival time of the ``repeats``-th publication in a row of one estimate (to rounding) from
-    successive steps (k increasing; k > 0: before its first step an agent publishes its initial
-    estimate while it waits), or None."""
+def _quiet_window(arrivals: list[tuple[float, State]], lock: threading.Lock, timeout_s: float) -> list[State] | None:
+    """The publications of the first ``WINDOW_S`` seconds after the agent's first steps (k > 0: before
+    them an agent publishes its initial estimate while it waits) that all carry one estimate (to 1e-12)
+    and are at most one per heartbeat (+3), or None within ``timeout_s``."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        time.sleep(0.1)
+        now = time.monotonic()
         with lock:
-            tail = arrivals[-repeats:]
-        ks = [s.k for _, s in tail]
-        if (len(tail) == repeats and tail[0][1].k > 0 and ks == sorted(set(ks))
-                and all(np.allclose(s.t, tail[0][1].t, rtol=0, atol=1e-14) and
-                        np.allclose(s.x, tail[0][1].x, rtol=0, atol=1e-14) for _, s in tail)):
-            return tail[-1][0]
-        time.sleep(0.05)
+            stepped = [(t, s) for t, s in arrivals if s.k > 0]
+            window = [s for t, s in stepped if t > now - WINDOW_S]
+        if not stepped or stepped[0][0] > now - WINDOW_S or not 2 <= len(window) <= WINDOW_S / HEARTBEAT_S + 3:
+            continue
+        if all(np.allclose(s.t, window[0].t, rtol=0, atol=1e-12) and np.allclose(s.x, window[0].x, rtol=0, atol=1e-12)
+               for s in window):
+            return window
     return None

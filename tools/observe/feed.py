@@ -58,6 +58,11 @@ class TeamFeed:
             if sample.kind == zenoh.SampleKind.PUT:
                 if agent not in self.alive:
                     self.events.append((now, "join", agent))
+                    # What it published before it left (a previous incarnation's, or a frozen agent's) is
+                    # not what it holds now: a restarted agent publishes only once its start-up round has
+                    # settled what it resumes from, so a verdict waits for that (docs/runtime.md).
+                    self._payloads.pop(agent, None)
+                    self._estimates.pop(agent, None)
                 self.alive.add(agent)
                 self.ever_alive.add(agent)
             else:
