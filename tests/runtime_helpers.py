@@ -1,5 +1,5 @@
-"""Helpers for the multi-process tests: run swarmpose commands, find leftover processes; and
-:func:`accepted`, a decoded message that must not be a rejection."""
+"""Helpers for the multi-process tests: run swarmpose commands, find leftover processes, wait for a
+condition; and :func:`accepted`, a decoded message that must not be a rejection."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
@@ -51,6 +52,14 @@ def processes_matching(needle: str) -> list[str]:
         if needle in cmd and " -m pytest" not in cmd and int(proc.name) != os.getpid():
             out.append(f"{proc.name}: {cmd}")
     return out
+
+
+def eventually(predicate: Callable[[], bool], timeout_s: float) -> bool:
+    """Whether ``predicate`` holds within ``timeout_s`` (looked at every 20 ms)."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    return predicate()
 
 
 def wait_until_gone(needle: str, timeout: float) -> list[str]:

@@ -5,7 +5,6 @@ round has settled what it resumes from) — a real router and real Zenoh session
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -15,16 +14,9 @@ from swarmpose.runtime import zconfig
 from swarmpose.runtime.wire import Rejected
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 from swarmpose.tools.observe.feed import TeamFeed
-from tests.runtime_helpers import unique_namespace
+from tests.runtime_helpers import eventually, unique_namespace
 
 pytestmark = pytest.mark.processes
-
-
-def _until(predicate: Callable[[], bool], timeout_s: float = 15.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    return predicate()
 
 
 def test_a_rejoined_agent_counts_from_its_first_publication_after_the_join(tmp_path):
@@ -46,19 +38,19 @@ def test_a_rejoined_agent_counts_from_its_first_publication_after_the_join(tmp_p
             feed = TeamFeed(observer, ns)
             publisher = agent.declare_publisher(f"{prefix}/agent/7/state")
             token = agent.liveliness().declare_token(f"{prefix}/alive/7")
-            assert _until(lambda: 7 in feed.alive_now())
+            assert eventually(lambda: 7 in feed.alive_now(), 15.0)
             publisher.put(encode_state(7, 1, 40, np.full(3, 1.0), np.zeros(3), time.time()))
-            assert _until(lambda: 7 in held())
+            assert eventually(lambda: 7 in held(), 15.0)
 
             token.undeclare()
-            assert _until(lambda: 7 not in feed.alive_now())
+            assert eventually(lambda: 7 not in feed.alive_now(), 15.0)
             assert 7 in held()  # a departed agent's last estimate is still shown ...
             token = agent.liveliness().declare_token(f"{prefix}/alive/7")
-            assert _until(lambda: 7 in feed.alive_now())
+            assert eventually(lambda: 7 in feed.alive_now(), 15.0)
             assert 7 not in held()  # ... but not once it is back: it has not said what it holds now
 
             publisher.put(encode_state(7, 2, 0, np.full(3, 2.0), np.zeros(3), time.time()))
-            assert _until(lambda: 7 in held())
+            assert eventually(lambda: 7 in held(), 15.0)
             np.testing.assert_array_equal(held()[7], np.full(3, 2.0))
             events = [(kind, a) for _, kind, a in feed.event_log()]
             token.undeclare()

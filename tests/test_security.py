@@ -17,7 +17,6 @@ import json
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -34,7 +33,7 @@ from swarmpose.tools.deployment.certs import make_pki
 from swarmpose.tools.deployment.inventory import SecuritySpec
 from swarmpose.tools.deployment.runner import PlanGroup, observer_command, write_loopback_plan
 from swarmpose.tools.scenarios import generators
-from tests.runtime_helpers import REPO, read_report, unique_namespace, wait_until_gone
+from tests.runtime_helpers import REPO, eventually, read_report, unique_namespace, wait_until_gone
 
 pytestmark = pytest.mark.processes
 
@@ -137,13 +136,6 @@ def _collect(session: zenoh.Session, key: str) -> list[bytes]:
     return got
 
 
-def _wait_for(predicate: Callable[[], bool], timeout: float = 3.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not predicate() and time.monotonic() < deadline:
-        time.sleep(0.02)
-    return predicate()
-
-
 def test_observer_cannot_publish_and_an_agent_cannot_speak_for_another(site):
     prefix = f"swarmpose/{site.namespace}"
     with site.open(site.security("agent-0")) as a0, site.open(site.security("agent-1")) as a1, \
@@ -154,7 +146,7 @@ def test_observer_cannot_publish_and_an_agent_cannot_speak_for_another(site):
         obs.put(f"{prefix}/agent/1/state", b"observer")            # denied: observers never publish
         a0.put(f"{prefix}/agent/1/state", b"agent-0 as agent-1")   # denied: only under its own id
         a1.put(f"{prefix}/agent/1/state", b"agent-1")              # allowed
-        assert _wait_for(lambda: b"agent-1" in heard_by_a0 and b"agent-1" in heard_by_obs)
+        assert eventually(lambda: b"agent-1" in heard_by_a0 and b"agent-1" in heard_by_obs, 3.0)
         time.sleep(0.3)
         # (A session's own puts reach its own subscribers without the router: look at the others'.)
         assert b"observer" not in heard_by_a0
