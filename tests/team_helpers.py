@@ -1,6 +1,6 @@
 """Real teams without processes: the observer's judge of a scenario's team, built from the very
-``meas`` payloads its agents serve, and the team's estimates as the in-process simulator ends them
-(used by the bag, g2o and plot tests)."""
+``meas`` payloads its agents serve, the team's estimates as the in-process simulator ends them
+(used by the bag, g2o and plot tests), and a team of started consensus agents to step by hand."""
 
 from __future__ import annotations
 
@@ -9,12 +9,14 @@ from typing import Any
 import numpy as np
 
 from swarmpose import families
-from swarmpose.consensus.messages import State
+from swarmpose.consensus.estimator import ConsensusEstimator
+from swarmpose.consensus.messages import State, decode_measurements
 from swarmpose.families import Judge
 from swarmpose.gauss_newton.messages import PoseState
 from swarmpose.gauss_newton.phases import GAUSS_NEWTON
 from swarmpose.geometry import rotation
 from swarmpose.problem.agent_file import ScenarioAgent
+from swarmpose.problem.local import local_problem
 from swarmpose.problem.scenario import Scenario
 from swarmpose.tools.simulation import SimulateOptions, simulate
 from tests.runtime_helpers import accepted
@@ -46,3 +48,13 @@ def simulated_team(scenario: Scenario, estimator: str = "consensus") -> tuple[Ju
         estimates = {a: PoseState(id=a, k=1, phase=GAUSS_NEWTON, settled=True, ids=np.flatnonzero(owner == a),
                                   t=t[owner == a], R=R[owner == a]) for a in judge.agents}
     return judge, estimates, report
+
+
+def started_consensus_team(scenario: Scenario) -> list[ConsensusEstimator]:
+    """One consensus agent per agent of ``scenario``, started with its neighbours' ``meas`` payloads as
+    an agent process starts (the start-up round without the network)."""
+    agents = [ConsensusEstimator(local_problem(scenario, a)) for a in scenario.agents()]
+    meas = {a.agent: accepted(decode_measurements(a.meas_payload(), a.agent)) for a in agents}
+    for a in agents:
+        a.start({j: meas[j] for j in a.neighbours})
+    return agents

@@ -18,23 +18,16 @@ import numpy as np
 import pytest
 
 from swarmpose.consensus.estimator import ConsensusEstimator
-from swarmpose.consensus.messages import State, decode_measurements, decode_state
+from swarmpose.consensus.messages import State, decode_state
 from swarmpose.consensus.problem import build_problem, evaluate
-from swarmpose.problem.local import local_problem
 from swarmpose.problem.scenario import Scenario
 from swarmpose.runtime.agent import staleness
+from swarmpose.runtime.neighbours import is_newer
 from swarmpose.tools.scenarios import generators
 from tests.runtime_helpers import accepted
+from tests.team_helpers import started_consensus_team
 
 T0 = 1.8e9  # the senders' stamps are wall-clock seconds
-
-
-def _started(scenario: Scenario) -> list[ConsensusEstimator]:
-    agents = [ConsensusEstimator(local_problem(scenario, i)) for i in range(len(scenario.agents()))]
-    meas = {a.agent: accepted(decode_measurements(a.meas_payload(), a.agent)) for a in agents}
-    for a in agents:
-        a.start({j: meas[j] for j in a.neighbours})
-    return agents
 
 
 def time_to_converge(scenario: Scenario, delay_s: float, jitter_s: float, interval_s: float, seed: int,
@@ -45,14 +38,16 @@ def time_to_converge(scenario: Scenario, delay_s: float, jitter_s: float, interv
     each neighbour, as the agent loop does, and publishes; a message arrives ``delay_s ± jitter_s``
     after it was sent, so deliveries are reordered and an older one is ignored."""
     problem = build_problem(scenario, mode="pose")
-    agents = _started(scenario)
+    agents = started_consensus_team(scenario)
     rng = np.random.default_rng(seed)
     held: list[dict[int, State]] = [{} for _ in agents]
     order = itertools.count()  # ties in time are taken in the order they were queued
+    published = [itertools.count() for _ in agents]
     events: list[tuple[float, int, int, int, State | None]] = []
 
     def publish(agent: ConsensusEstimator, now: float) -> None:
-        state = accepted(decode_state(agent.state_payload(1, 0, T0 + now), agent.agent, 3))
+        k = next(published[agent.agent])  # as the agent loop, its iteration as the version
+        state = accepted(decode_state(agent.state_payload(1, k, T0 + now), agent.agent, 3))
         for j in agent.neighbours:
             heapq.heappush(events, (now + delay_s + rng.uniform(-jitter_s, jitter_s), next(order), j, agent.agent,
                                     state))
@@ -66,7 +61,7 @@ def time_to_converge(scenario: Scenario, delay_s: float, jitter_s: float, interv
         if now > horizon_s:
             return None
         if state is not None:
-            if sender not in held[to] or held[to][sender].stamp < state.stamp:
+            if sender not in held[to] or is_newer(state, held[to][sender]):  # the agents' replay rule
                 held[to][sender] = state
             continue
         agent = agents[to]

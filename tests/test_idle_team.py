@@ -10,14 +10,13 @@ import numpy as np
 import pytest
 import zenoh
 
-from swarmpose.consensus.estimator import ConsensusEstimator
-from swarmpose.consensus.messages import State, decode_measurements, decode_state
-from swarmpose.problem.local import local_problem
+from swarmpose.consensus.messages import State, decode_state
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.agent import HEARTBEAT_S, republish_after
 from swarmpose.tools.launch.processes import ProcessGroup, free_port
 from swarmpose.tools.scenarios import generators
 from tests.runtime_helpers import accepted, unique_namespace
+from tests.team_helpers import started_consensus_team
 
 WINDOW_S = 3.0
 
@@ -25,11 +24,7 @@ WINDOW_S = 3.0
 def test_a_step_at_a_fixed_point_reports_nothing_new():
     """Synchronous steps of the ring's agents reach a fixed point of the law in floating point (to
     rounding); from then on every step says it moved nothing."""
-    scenario = generators.paper_ring(5, seed=1)
-    agents = [ConsensusEstimator(local_problem(scenario, i)) for i in range(5)]
-    meas = {a.agent: accepted(decode_measurements(a.meas_payload(), a.agent)) for a in agents}
-    for a in agents:
-        a.start({j: meas[j] for j in a.neighbours})
+    agents = started_consensus_team(generators.paper_ring(5, seed=1))
     changed_log = []
     for k in range(400):
         states = {a.agent: accepted(decode_state(a.state_payload(1, k, 0.0), a.agent, 3)) for a in agents}
