@@ -12,6 +12,8 @@ import sys
 import threading
 import time
 
+import zenoh
+
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import Parser, positive_int
 from swarmpose.runtime.heap import HeapTrimmer
@@ -47,6 +49,9 @@ def wait_for_stop(parent_pid: int | None) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # Zenoh's own log (links opened and closed, routing), on stdout, only when RUST_LOG names what to show
+    # (e.g. RUST_LOG=zenoh=info): without it a failure stays swarmpose's one line.
+    zenoh.try_init_log_from_env()
     listen = args.listen or ([] if args.config else [DEFAULT_LISTEN])
     conf = zconfig.router_config(listen, args.connect, args.config, args.lease_ms, security=security_from_args(args))
     with zconfig.open_session(conf, "router") as session:

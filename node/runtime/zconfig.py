@@ -218,12 +218,8 @@ def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
     """Open a session; Zenoh's error becomes a one-line :class:`SwarmposeError` saying what the session
     was to listen on (a router) or connect to (a client).  Every thread of the process allocates from
     one malloc arena from then on (:func:`swarmpose.runtime.heap.one_arena`), set before the session
-    starts Zenoh's threads: a swarmpose process opens one session and lives with it.
-
-    Zenoh's own log goes to stderr only when ``RUST_LOG`` is set (e.g. ``RUST_LOG=zenoh=info``, the
-    standard Rust filter syntax): without it a failure stays the one line swarmpose prints."""
+    starts Zenoh's threads: a swarmpose process opens one session and lives with it."""
     one_arena()
-    zenoh.try_init_log_from_env()
     router = _get(conf, "mode") == "router"
     key, verb = ("listen/endpoints", "listen on") if router else ("connect/endpoints", "connect to")
     endpoints = ", ".join(_endpoints(conf, key)) or "(none)"
