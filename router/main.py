@@ -2,7 +2,9 @@
 
 The eclipse-zenoh wheel ships no ``zenohd``; a Python session opened in ``router`` mode
 with listen endpoints is a complete router.  It prints its endpoints, then waits for
-SIGINT/SIGTERM and closes the session cleanly.
+SIGINT/SIGTERM and closes the session cleanly.  A link to another router that comes back
+without its routing state (:mod:`swarmpose.router.relink`) makes it close its session and,
+after ``RELINK_PAUSE_S``, open a new one.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import time
 
 import zenoh
 
+from swarmpose.router.relink import CONNECTING_SETTLE_S, LinkWatch, StaleLink
 from swarmpose.runtime import zconfig
 from swarmpose.runtime.arguments import Parser, positive_int
 from swarmpose.runtime.heap import HeapTrimmer
@@ -21,6 +24,9 @@ from swarmpose.runtime.lifecycle import stop_on_signals, watch_parent
 from swarmpose.runtime.security import add_security_options, security_from_args
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+# How long a router that lost a link's state stays away: longer than a tree computation (100 ms) and the
+# link-state exchange that follows, so its peers' trees lose it before its new session appears.
+RELINK_PAUSE_S = 1.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -34,18 +40,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="link lease (liveliness), ms")
     add_security_options(p, router=True)
     p.add_argument("--watch-parent", type=int, default=None, metavar="PID", help=argparse.SUPPRESS)
+    # Tests only: how long a link to a known router may lack its token (the acceptor waits 3×).
+    p.add_argument("--relink-settle-s", type=float, default=CONNECTING_SETTLE_S, help=argparse.SUPPRESS)
     p.set_defaults(func=run)
 
 
-def wait_for_stop(parent_pid: int | None) -> None:
-    """Block until SIGINT/SIGTERM, or until process ``parent_pid`` (when given) is gone."""
-    stop = threading.Event()
-    stop_on_signals(stop)
-    if parent_pid is not None:
-        watch_parent(parent_pid, stop)
+def serve(stop: threading.Event, links: LinkWatch) -> StaleLink | None:
+    """Wait until ``stop`` is set (None) or a router link has lost its routing state (that link)."""
     heap = HeapTrimmer()
     while not stop.wait(0.2):
-        heap.maybe_trim(time.monotonic())
+        now = time.monotonic()
+        heap.maybe_trim(now)
+        stale = links.stale(now)
+        if stale is not None:
+            return stale
+    return None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,11 +62,25 @@ def run(args: argparse.Namespace) -> int:
     # (e.g. RUST_LOG=zenoh=info): without it a failure stays swarmpose's one line.
     zenoh.try_init_log_from_env()
     listen = args.listen or ([] if args.config else [DEFAULT_LISTEN])
-    conf = zconfig.router_config(listen, args.connect, args.config, args.lease_ms, security=security_from_args(args))
-    with zconfig.open_session(conf, "router") as session:
-        shown = ", ".join(listen) if listen else "(from config)"
-        print(f"swarmpose router {session.zid()} listening on {shown}", flush=True)
-        wait_for_stop(args.watch_parent)
+    security = security_from_args(args)
+    stop = threading.Event()
+    stop_on_signals(stop)
+    if args.watch_parent is not None:
+        watch_parent(args.watch_parent, stop)
+    while True:
+        conf = zconfig.router_config(listen, args.connect, args.config, args.lease_ms, security=security)
+        with zconfig.open_session(conf, "router") as session:
+            shown = ", ".join(listen) if listen else "(from config)"
+            print(f"swarmpose router {session.zid()} listening on {shown}", flush=True)
+            links = LinkWatch(session, zconfig.configured_endpoints(conf, "connect/endpoints"),
+                              connecting_settle_s=args.relink_settle_s, accepting_settle_s=3 * args.relink_settle_s)
+            stale = serve(stop, links)
+        if stale is None:
+            break
+        print(f"swarmpose router: the link to router {stale.zid} has been up {stale.open_s:.1f} s without its "
+              f"declarations; opening a new session in {RELINK_PAUSE_S:g} s", flush=True)
+        if stop.wait(RELINK_PAUSE_S):
+            break
     print("swarmpose router stopped", flush=True)
     return 0
 

@@ -22,7 +22,8 @@ with ``default_permission: deny``:
   state nor serve fake measurements);
 * linked routers, identified by the common name of their TLS certificate (mutual TLS: a
   router that opened a link has no user name for its peer, see docs/deployment.md), may
-  exchange everything under ``swarmpose/<ns>/**``.
+  exchange everything under ``swarmpose/<ns>/**`` and the routers' own liveliness tokens
+  ``swarmpose/@routers/<zid>`` (:mod:`swarmpose.router.relink`).
 """
 
 from __future__ import annotations
@@ -35,6 +36,9 @@ from typing import Any
 from swarmpose.errors import SwarmposeError, parse_json, read_text
 
 ACL_FORMAT = "swarmpose-acl/1"
+# Every swarmpose router's liveliness token, ``<ROUTER_TOKENS>/<zid>``: how linked routers check that a
+# link carries their declarations (swarmpose.router.relink).  The ``@`` chunk keeps it out of every wildcard.
+ROUTER_TOKENS = "swarmpose/@routers"
 
 # Message kinds of Zenoh 1.x access control (config key access_control/rules[*]/messages).
 READ_IN = ["declare_subscriber", "query", "declare_liveliness_subscriber", "liveliness_query"]
@@ -148,7 +152,7 @@ def team_policy(roles: Roles) -> dict[str, Any]:
         policies.append({"rules": [f"write-{user}"], "subjects": [f"user-{user}"]})
     if roles.routers:
         rules.append({"id": "link", "permission": "allow", "flows": ["ingress", "egress"], "messages": ALL_MESSAGES,
-                      "key_exprs": [f"{prefix}/**"]})
+                      "key_exprs": [f"{prefix}/**", f"{ROUTER_TOKENS}/*"]})
         subjects.append({"id": "routers", "cert_common_names": list(roles.routers)})
         policies.append({"rules": ["link"], "subjects": ["routers"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects, "policies": policies}

@@ -207,7 +207,7 @@ def router_config(listen: list[str], connect: list[str] | None = None, config_fi
     return conf
 
 
-def _endpoints(conf: zenoh.Config, key: str) -> list[str]:
+def configured_endpoints(conf: zenoh.Config, key: str) -> list[str]:
     """The endpoints under ``key`` (a list, or lists per mode)."""
     value = _get(conf, key)
     lists = value.values() if isinstance(value, dict) else [value]
@@ -222,6 +222,6 @@ def open_session(conf: zenoh.Config, what: str) -> zenoh.Session:
     one_arena()
     router = _get(conf, "mode") == "router"
     key, verb = ("listen/endpoints", "listen on") if router else ("connect/endpoints", "connect to")
-    endpoints = ", ".join(_endpoints(conf, key)) or "(none)"
+    endpoints = ", ".join(configured_endpoints(conf, key)) or "(none)"
     with zenoh_errors(f"{what}: cannot open Zenoh session ({verb} {endpoints})"):
         return zenoh.open(conf)
