@@ -13,8 +13,8 @@ behind them stay apart for as long as the topology does not change again.
 Every swarmpose router therefore declares a liveliness token ``swarmpose/@routers/<zid>``
 (a verbatim ``@`` chunk: no team's wildcard matches it) and watches the others'.  A token is
 one of the declarations a link carries, so a router linked to a router whose token it saw
-before, but still without it ``settle_s`` after the link opened, has lost that link's
-state: :meth:`LinkWatch.stale` names it, and the router reopens its session
+before, but which has not had it at any moment since the link opened ``settle_s`` ago, has
+lost that link's state: :meth:`LinkWatch.stale` names it, and the router reopens its session
 (``swarmpose.router.main``).  The reopened router is a new node with a new Zenoh id, which
 every tree takes as a change.  The router that opened the link waits ``CONNECTING_SETTLE_S``,
 the one that accepted it ``ACCEPTING_SETTLE_S``: when both lost the state, the opener
@@ -62,6 +62,9 @@ class LinkWatch:
         self._present: set[str] = set()     # routers whose token is declared now
         self._opened: dict[str, float] = {}  # routers linked now → when the link opened
         self._opener: set[str] = set()      # routers linked now through a link this router opened
+        # Routers linked now whose token was here at some moment since the link opened.  One that loses
+        # it later is a link going down (its other paths went first), not a link that came back empty.
+        self._arrived: set[str] = set()
         liveliness = session.liveliness()
         self._entities = [
             liveliness.declare_token(f"{ROUTER_TOKENS}/{session.zid()}"),
@@ -76,6 +79,8 @@ class LinkWatch:
             if sample.kind == zenoh.SampleKind.PUT:
                 self._seen.add(zid)
                 self._present.add(zid)
+                if zid in self._opened:
+                    self._arrived.add(zid)
             else:
                 self._present.discard(zid)
 
@@ -86,9 +91,14 @@ class LinkWatch:
         with self._lock:
             if event.kind == zenoh.SampleKind.PUT:
                 self._opened[zid] = time.monotonic()
+                if zid in self._present:  # its token came (over this link or another path) before this event
+                    self._arrived.add(zid)
+                else:
+                    self._arrived.discard(zid)
             else:
                 self._opened.pop(zid, None)
                 self._opener.discard(zid)
+                self._arrived.discard(zid)
 
     def _on_link(self, event: zenoh.LinkEvent) -> None:
         if event.kind == zenoh.SampleKind.PUT and _locator(str(event.link.dst)) in self._connect:
@@ -96,11 +106,12 @@ class LinkWatch:
                 self._opener.add(str(event.link.zid))
 
     def stale(self, now: float) -> StaleLink | None:
-        """A link to a router whose token this session saw before but has not had for the link's
-        settle time since the link opened (``now`` on the ``time.monotonic`` clock), or None."""
+        """A link to a router whose token this session saw before but has not had at any moment in the
+        link's settle time since it opened (``now`` on the ``time.monotonic`` clock), or None."""
         with self._lock:
             for zid, opened in self._opened.items():
                 open_s = now - opened
-                if zid in self._seen and zid not in self._present and open_s > self._settle[zid in self._opener]:
+                empty = zid in self._seen and zid not in self._arrived
+                if empty and open_s > self._settle[zid in self._opener]:
                     return StaleLink(zid, open_s)
         return None

@@ -84,6 +84,22 @@ def test_a_router_never_seen_with_a_token_is_not_expected_to_have_one() -> None:
             assert links.stale(time.monotonic()) is None
 
 
+def test_a_token_lost_on_a_link_that_had_it_is_a_link_going_down_not_a_stale_one() -> None:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    conf = zconfig.router_config([endpoint])
+    with zconfig.open_session(conf, "watching router") as session:
+        links = LinkWatch(session, [], connecting_settle_s=SETTLE_S, accepting_settle_s=SETTLE_S)
+        with peer_router(connect=endpoint, listen=None, token=False) as peer:
+            assert eventually(lambda: linked(session), 10)
+            token = peer.liveliness().declare_token(f"{ROUTER_TOKENS}/{PEER_ID}")
+            time.sleep(2 * SETTLE_S)
+            # what a dying link shows first: the token withdrawn over the other routers' paths, while this
+            # link's lease has not expired yet
+            token.undeclare()
+            time.sleep(3 * SETTLE_S)
+            assert links.stale(time.monotonic()) is None
+
+
 @pytest.mark.processes
 def test_the_router_process_opens_a_new_session_and_its_peer_links_to_it(tmp_path: Path) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
