@@ -245,8 +245,11 @@ def test_team_on_three_hosts_rides_out_a_link_down(lab, tmp_path):
             assert joins == set(gamma_agents)
             left_s = max(t for t, kind, a in cut["events"] if kind == "leave" and t >= down_at) - down_at
             joined_s = max(t for t, kind, a in back["events"] if kind == "join" and t >= up_at) - up_at
+            relinks = sum((tmp_path / "logs" / f"router-{h}.log").read_text().count("without its declarations")
+                          for h in HOSTS)  # routers that found a link back without its state (docs/deployment.md)
             print(f"converged after {first['t']:.1f} s; link down: all of gamma's agents left after {left_s:.1f} s; "
-                  f"link up: rejoined after {joined_s:.1f} s, reconverged after {back['t'] - up_at:.1f} s")
+                  f"link up: rejoined after {joined_s:.1f} s, reconverged after {back['t'] - up_at:.1f} s; "
+                  f"{relinks} router relinks")
 
             assert not group.crashed(), [c.tail(5) for c in group.crashed()]
             # Its work done, the streaming observer stops: on a saturated host a second observer judging
